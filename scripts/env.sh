@@ -1,0 +1,11 @@
+# Sourced by every mm script: the project's environment. Discovery never leaves loopback.
+MM_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+export MM_ROOT
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+unset ROS_LOCALHOST_ONLY ROS_STATIC_PEERS
+# One domain per shell run, so parallel runs on one machine never see each other.
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"
+export PYTHONDONTWRITEBYTECODE=1
+export MPLBACKEND=Agg
+MM_VENV="${MM_VENV:-$MM_ROOT/.venv}"
+export MM_VENV
