@@ -4,7 +4,7 @@
   <name>mm_bringup</name>
   <version>0.1.0</version>
   <description>Graph configurations, launcher, recorder, experiments, analysis and benchmarks of the mm mobile manipulator.</description>
-  <maintainer email="mm@localhost">mm developers</maintainer>
+  <maintainer email="mm-developers@example.com">mm developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>mm_description</exec_depend>

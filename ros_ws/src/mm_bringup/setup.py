@@ -26,7 +26,7 @@ setup(
     install_requires=["setuptools", "numpy", "pyyaml", "mm_description", "mm_coordination", "mm_sim_bridge", "rosbags", "mcap", "matplotlib"],
     zip_safe=True,
     maintainer="mm developers",
-    maintainer_email="mm@localhost",
+    maintainer_email="mm-developers@example.com",
     description=open("package.xml", encoding="utf-8").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
     entry_points={

@@ -4,7 +4,7 @@
   <name>mm_coordination</name>
   <version>0.1.0</version>
   <description>Whole-body kinematics, redundancy resolution and perceptive-reference coordination of the mm mobile manipulator, with its rclpy nodes.</description>
-  <maintainer email="mm@localhost">mm developers</maintainer>
+  <maintainer email="mm-developers@example.com">mm developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>mm_description</exec_depend>

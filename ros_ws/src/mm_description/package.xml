@@ -4,7 +4,7 @@
   <name>mm_description</name>
   <version>0.1.0</version>
   <description>URDF and robot parameters of the mm mobile manipulator (Segway RMP-like skid-steer base, Schunk LWA3-like 7-DOF arm).</description>
-  <maintainer email="mm@localhost">mm developers</maintainer>
+  <maintainer email="mm-developers@example.com">mm developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>ament_index_python</exec_depend>

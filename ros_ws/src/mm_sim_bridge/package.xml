@@ -4,7 +4,7 @@
   <name>mm_sim_bridge</name>
   <version>0.1.0</version>
   <description>PyBullet hardware stand-in for the mm mobile manipulator, speaking the real robot's topics.</description>
-  <maintainer email="mm@localhost">mm developers</maintainer>
+  <maintainer email="mm-developers@example.com">mm developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>mm_description</exec_depend>
