@@ -1,0 +1,187 @@
+"""motion_plan node: desired EE twists in, the perceptive-frame motion plan out (eq. 13-14).
+
+Subscribes ``/mm/ee_twist_desired`` (TwistStamped from spaceball_teleop), ``/joint_states`` and
+``/odom`` (the plan starts at the measured robot) and ``/mm/perceptive_reference`` (the robot's
+progress s*, which bounds the backlog). Publishes the plan on ``/mm/plan`` in chunks (see
+plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. A twist older than
+``twist_timeout_s`` counts as zero: the plan waits, it never extrapolates a stale command.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.nodes.convert import MessageError, table_from_msg
+from mm_coordination.nodes.params import ParamSpec, declare_parameters
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
+from mm_coordination.nodes.state import MeasuredState
+from mm_coordination.plan import PlanConfig, PlanGenerator
+
+PARAMS = [
+    ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
+    ParamSpec("chunk_period_s", 0.1, "publish new plan rows this often [s]", 0.01, 5.0),
+    ParamSpec("twist_timeout_s", 0.3, "an older desired twist counts as zero [s]", 0.01, 10.0),
+    ParamSpec("characteristic_length_m", 0.3, "L: rotation weight in the path length s [m]", 0.01, 5.0,
+              read_only=True),
+    ParamSpec("max_lead_s", 0.3, "largest plan lead over the robot's s* before input is refused [m]",
+              0.01, 100.0, read_only=True),
+    ParamSpec("gain_per_s", 5.0, "closed-loop gain of the ideal plan controller [1/s]", 0.1, 100.0,
+              read_only=True),
+    ParamSpec("status_period_s", 0.5, "status publication period [s]", 0.05, 10.0),
+]
+
+
+class MotionPlanNode(Node):
+    """Thin adapter over PlanGenerator."""
+
+    def __init__(self) -> None:
+        super().__init__("motion_plan")
+        self.p = declare_parameters(self, PARAMS)
+        self.model = WholeBodyModel()
+        self.state = MeasuredState(self.model.params.arm_joints)
+        self.generator: PlanGenerator | None = None
+        self.published_rows = 0
+        self.twist = np.zeros(6)
+        self.twist_frame = "odom"
+        self.t_twist: float | None = None
+        self.t_last_push: float | None = None
+        self.t_last_chunk = -1e9
+        self.last_reason = "waiting_for_state"
+        self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, "/mm/motion_plan/status", 10)
+        self.create_subscription(TwistStamped, "/mm/ee_twist_desired", self.on_twist, 10)
+        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
+        self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_progress, LATCHED_QOS)
+        self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
+        self.create_timer(self.p["status_period_s"], self.publish_status)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_joints(self, msg: JointState) -> None:
+        try:
+            self.state.on_joint_states(msg, self.now_s())
+        except MessageError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            self.state.on_odom(msg, self.now_s())
+        except MessageError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+
+    def on_twist(self, msg: TwistStamped) -> None:
+        lin, ang = msg.twist.linear, msg.twist.angular
+        twist = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
+        if not np.all(np.isfinite(twist)):
+            self.get_logger().error("ee_twist_desired: non-finite twist ignored", throttle_duration_sec=1.0)
+            return
+        self.twist = twist
+        self.twist_frame = msg.header.frame_id or "odom"
+        self.t_twist = self.now_s()
+
+    def on_progress(self, msg: Float64MultiArray) -> None:
+        try:
+            fields, rows, _ = table_from_msg(msg)
+            s_star = float(rows[-1][fields.index("s_star")])
+        except (MessageError, ValueError, IndexError) as error:
+            self.get_logger().error(f"perceptive_reference: {error}", throttle_duration_sec=1.0)
+            return
+        if self.generator is not None:
+            self.generator.set_progress(s_star)
+
+    def world_twist(self, now: float) -> np.ndarray:
+        if self.t_twist is None or now - self.t_twist > self.p["twist_timeout_s"]:
+            return np.zeros(6)
+        if self.twist_frame == self.model.params.ee_link and self.generator is not None:
+            rotation = self.generator.reference_rotation
+            return np.concatenate([rotation @ self.twist[:3], rotation @ self.twist[3:]])
+        return self.twist
+
+    def on_timer(self) -> None:
+        now = self.now_s()
+        if self.generator is None:
+            if not self.state.ready:
+                return
+            config = PlanConfig(
+                characteristic_length_m=self.p["characteristic_length_m"],
+                max_lead_s=self.p["max_lead_s"],
+                gain_per_s=self.p["gain_per_s"],
+            )
+            self.generator = PlanGenerator(
+                self.model, config, base_pose=self.state.base_pose, q_arm=self.state.q_arm, t0=now, d0=0.0
+            )
+            self.t_last_push = now
+            self.get_logger().info(
+                f"plan starts at base {np.round(self.state.base_pose, 3).tolist()}, t = {now:.3f} s"
+            )
+        dt = now - (self.t_last_push if self.t_last_push is not None else now)
+        if dt <= 0.0:
+            return
+        self.t_last_push = now
+        result = self.generator.push(self.world_twist(now), dt)
+        self.last_reason = result.reason
+        if result.reason == "backlog":
+            self.get_logger().warn(
+                f"plan backlog {result.backlog_s:.3f} m at its bound: operator input refused until the "
+                "robot catches up", throttle_duration_sec=2.0,
+            )
+        n = len(self.generator.plan)
+        if n > self.published_rows and (now - self.t_last_chunk >= self.p["chunk_period_s"]
+                                        or self.published_rows == 0):
+            self.plan_pub.publish(plan_chunk_msg(self.generator.plan, self.published_rows, n))
+            self.published_rows = n
+            self.t_last_chunk = now
+
+    def publish_status(self) -> None:
+        status = DiagnosticStatus(name="mm/motion_plan", hardware_id="mm")
+        gen = self.generator
+        if gen is None:
+            status.level, status.message = DiagnosticStatus.WARN, "waiting for /joint_states and /odom"
+        elif gen.holding:
+            status.level = DiagnosticStatus.WARN
+            status.message = "backlog at its bound: operator input refused"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, self.last_reason
+        values = {"reason": self.last_reason}
+        if gen is not None:
+            values.update(
+                samples=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
+                refused=str(gen.refused_count), holding=str(gen.holding).lower(),
+            )
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.status_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = MotionPlanNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""perceptive_reference node: measured outputs + plan → s_b, s_a and s* (eq. 15).
+
+Subscribes ``/mm/plan`` (transient-local: a restarted node gets the whole plan), ``/joint_states``
+and ``/odom``. Publishes ``/mm/perceptive_reference`` (std_msgs/Float64MultiArray, one row with the
+fields ``REFERENCE_FIELDS``; latched, so a restarted node or controller resumes from the last s*)
+and ``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.nodes.convert import MessageError, table_from_msg, table_msg
+from mm_coordination.nodes.params import ParamSpec, declare_parameters
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.state import MeasuredState
+from mm_coordination.perceptive import REASONS, EstimatorConfig, SStarEstimator
+
+REFERENCE_TOPIC = "/mm/perceptive_reference"
+REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason")
+METHOD_TO_ESTIMATOR = {"perceptive": "compensated", "perceptive_paper": "paper", "traditional": "compensated"}
+
+PARAMS = [
+    ParamSpec("rate_hz", 100.0, "estimation rate [Hz]", 1.0, 1000.0, read_only=True),
+    ParamSpec("method", "perceptive", "control method whose s_a definition to use",
+              choices=tuple(METHOD_TO_ESTIMATOR), read_only=True),
+    ParamSpec("characteristic_length_m", 0.3, "L: rotation weight in s [m]", 0.01, 5.0, read_only=True),
+    ParamSpec("state_timeout_s", 0.2, "older measurements stop the estimate [s]", 0.01, 5.0),
+    ParamSpec("window_ahead_s", 0.15, "search window ahead of the previous s [m]", 0.001, 10.0,
+              read_only=True),
+    ParamSpec("window_back_s", 0.05, "search window behind the previous s [m]", 0.001, 10.0,
+              read_only=True),
+]
+
+
+class PerceptiveReferenceNode(Node):
+    """Thin adapter over SStarEstimator."""
+
+    def __init__(self) -> None:
+        super().__init__("perceptive_reference")
+        self.p = declare_parameters(self, PARAMS)
+        self.model = WholeBodyModel()
+        self.state = MeasuredState(self.model.params.arm_joints)
+        self.receiver = PlanReceiver()
+        self.generation = -1
+        self.resume_s: float | None = None
+        self.estimator: SStarEstimator | None = None
+        self.last_reason = "no_plan"
+        self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC, LATCHED_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, REFERENCE_TOPIC + "/status", 10)
+        self.create_subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
+        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
+        # Our own latched output: the last s* of a previous instance, to resume from after a restart.
+        self.resume_sub = self.create_subscription(
+            Float64MultiArray, REFERENCE_TOPIC, self.on_previous, LATCHED_QOS
+        )
+        self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
+        self.create_timer(0.5, self.publish_status)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_plan(self, msg: Float64MultiArray) -> None:
+        try:
+            self.receiver.add(msg)
+        except MessageError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+
+    def on_previous(self, msg: Float64MultiArray) -> None:
+        if self.estimator is None and self.resume_s is None:
+            try:
+                fields, rows, _ = table_from_msg(msg)
+                self.resume_s = float(rows[-1][fields.index("s_star")])
+            except (MessageError, ValueError, IndexError):
+                pass
+        self.destroy_subscription(self.resume_sub)
+
+    def on_joints(self, msg: JointState) -> None:
+        try:
+            self.state.on_joint_states(msg, self.now_s())
+        except MessageError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            self.state.on_odom(msg, self.now_s())
+        except MessageError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+
+    def _make_estimator(self) -> SStarEstimator:
+        config = EstimatorConfig(
+            method=METHOD_TO_ESTIMATOR[self.p["method"]],
+            characteristic_length_m=self.p["characteristic_length_m"],
+            window_ahead_s=self.p["window_ahead_s"],
+            window_back_s=self.p["window_back_s"],
+        )
+        mount = self.model.pose_arm_base_in_base
+        estimator = SStarEstimator(self.receiver.plan, config, (mount.rotation, mount.translation))
+        s0 = 0.0
+        if self.resume_s is not None and self.receiver.generation == 0:
+            s0 = min(self.resume_s, self.receiver.plan.s_end)
+            estimator.reset(s0)
+            self.get_logger().info(f"resuming from the last published s* = {s0:.4f} m")
+        self.state.anchor_distance(self.receiver.plan.at(s0).d)
+        return estimator
+
+    def on_timer(self) -> None:
+        now = self.now_s()
+        measurement = self.state.measurement()
+        if measurement is None or len(self.receiver.plan) == 0:
+            return
+        if now - measurement.t > self.p["state_timeout_s"]:
+            self.last_reason = "stale_measurement"
+            self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)
+            return
+        if self.estimator is None or self.generation != self.receiver.generation:
+            self.estimator = self._make_estimator()
+            self.generation = self.receiver.generation
+        pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
+        estimate = self.estimator.update(
+            (measurement.d, float(measurement.base_pose[2])), pose, measurement.q_arm, t=now,
+            base_pose=measurement.base_pose,
+        )
+        self.last_reason = estimate.reason
+        row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
+                         float(REASONS.index(estimate.reason))]])
+        self.pub.publish(table_msg(REFERENCE_FIELDS, row))
+
+    def publish_status(self) -> None:
+        level = DiagnosticStatus.OK if self.last_reason in ("tracking", "end_of_plan") else DiagnosticStatus.WARN
+        status = DiagnosticStatus(name="mm/perceptive_reference", hardware_id="mm", level=level,
+                                  message=self.last_reason)
+        est = self.estimator
+        status.values = [KeyValue(key="reason", value=self.last_reason),
+                         KeyValue(key="plan_samples", value=str(len(self.receiver.plan)))]
+        if est is not None:
+            status.values.append(KeyValue(key="s_star", value=f"{est.s_star:.4f}"))
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.status_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = PerceptiveReferenceNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""The measured robot state as the nodes see it: latest /joint_states and /odom, validated.
+
+Keeps the yaw unwrapped (plans store a continuous θ) and integrates the base's signed travelled
+distance d from successive odometry poses. Pure bookkeeping over converted messages; the nodes
+feed it and read it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from mm_coordination.control import Measurement
+from mm_coordination.nodes.convert import MessageError, base_from_odom, joints_from_msg, stamp_to_s
+from mm_coordination.perceptive import TravelledDistance
+
+
+class MeasuredState:
+    """Latest validated measurements.
+
+    Args:
+        arm_joints: Arm joint names, in model order.
+        max_odom_jump_m: An odometry step longer than this is rejected as a jump [m].
+    """
+
+    def __init__(self, arm_joints: Sequence[str], max_odom_jump_m: float = 0.5) -> None:
+        self.arm_joints = list(arm_joints)
+        self.max_odom_jump_m = max_odom_jump_m
+        self.q_arm: np.ndarray | None = None
+        self.qdot_arm: np.ndarray | None = None
+        self.base_pose: np.ndarray | None = None  # (x, y, θ unwrapped)
+        self.base_velocity = np.zeros(2)
+        self.t_joints: float | None = None  # receive time (node clock) [s]
+        self.t_odom: float | None = None
+        self.stamp_joints: float | None = None  # header stamp [s]
+        self._distance = TravelledDistance()
+
+    @property
+    def ready(self) -> bool:
+        return self.q_arm is not None and self.base_pose is not None
+
+    @property
+    def d(self) -> float:
+        return self._distance.d
+
+    def anchor_distance(self, d: float) -> None:
+        """Set the travelled distance to ``d`` [m] (the plan's d where the robot is now), so the
+        measured d and the plan's d share one origin even when this node started late."""
+        self._distance.d = float(d)
+
+    def on_joint_states(self, msg: JointState, now_s: float) -> None:
+        """Raises MessageError (the state keeps its previous value)."""
+        q, qdot = joints_from_msg(msg, self.arm_joints)
+        self.q_arm, self.qdot_arm = q, qdot
+        self.t_joints = now_s
+        self.stamp_joints = stamp_to_s(msg.header.stamp)
+
+    def on_odom(self, msg: Odometry, now_s: float) -> None:
+        """Raises MessageError on bad values or a jump (the state keeps its previous value)."""
+        pose, twist = base_from_odom(msg)
+        if self.base_pose is not None:
+            jump = math.hypot(pose[0] - self.base_pose[0], pose[1] - self.base_pose[1])
+            if jump > self.max_odom_jump_m:
+                raise MessageError(f"odom: position jumped {jump:.3f} m in one message")
+            previous = self.base_pose[2]
+            pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
+        self.base_pose = pose
+        self.base_velocity = twist
+        self.t_odom = now_s
+        self._distance.update_from_pose(pose)
+
+    def measurement(self) -> Measurement | None:
+        """The controller's view, timed by the older of the two sources; None until both arrived."""
+        if not self.ready:
+            return None
+        assert self.t_joints is not None and self.t_odom is not None
+        return Measurement(
+            t=min(self.t_joints, self.t_odom),
+            base_pose=self.base_pose.copy(),
+            base_velocity=self.base_velocity.copy(),
+            d=self.d,
+            q_arm=self.q_arm.copy(),
+        )
