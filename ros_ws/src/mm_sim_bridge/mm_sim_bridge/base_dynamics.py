@@ -1,0 +1,181 @@
+"""Actuator dynamics of the stand-in, as pure discrete-time models (no simulator, no ROS).
+
+The PyBullet wheel and arm motors are stiff velocity motors with finite torque; these models turn
+the *commanded* velocities into the motors' *targets* the way the real drives respond: a heavy
+base with a dead start, a transport delay and a slow first-order lag, and an arm with fast
+first-order joint loops, velocity limits and position-limit guards.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from mm_sim_bridge.config import ArmDynamicsConfig, BaseDynamicsConfig
+
+
+def lag_coefficient(dt_s: float, time_constant_s: float) -> float:
+    """Exact zero-order-hold coefficient of a first-order lag.
+
+    Args:
+        dt_s: Update period [s].
+        time_constant_s: Lag time constant [s]; 0 means no lag.
+
+    Returns:
+        alpha in [0, 1] such that ``y += alpha * (u - y)`` per update.
+    """
+    if time_constant_s <= 0.0:
+        return 1.0
+    return 1.0 - math.exp(-dt_s / time_constant_s)
+
+
+class BaseActuator:
+    """Side-wheel speed targets of the skid-steer base: (u_left, u_right) in [rad/s].
+
+    Pipeline per update: clip to the wheel speed limit, transport delay, dead start (a command
+    leaving rest is held at zero for ``start_delay_s``), first-order lag, optional rate limit.
+    """
+
+    def __init__(self, config: BaseDynamicsConfig, dt_s: float, wheel_max_radps: float) -> None:
+        """Create the actuator at rest.
+
+        Args:
+            config: Drive dynamics.
+            dt_s: Update period [s].
+            wheel_max_radps: Wheel speed limit [rad/s].
+        """
+        self.config = config
+        self.dt_s = float(dt_s)
+        self.wheel_max_radps = float(wheel_max_radps)
+        self._alpha = lag_coefficient(self.dt_s, config.lag_time_constant_s)
+        self._delay_steps = int(round(config.dead_time_s / self.dt_s))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to rest: zero output, empty delay line, no pending start."""
+        self._output = np.zeros(2)
+        self._delay: deque[np.ndarray] = deque([np.zeros(2)] * self._delay_steps)
+        self._start_timer_s = 0.0
+        self._starting = False
+
+    @property
+    def output_radps(self) -> np.ndarray:
+        """Current (u_left, u_right) motor targets [rad/s] (a copy)."""
+        return self._output.copy()
+
+    def update(self, command_radps: np.ndarray) -> np.ndarray:
+        """Advance one period.
+
+        Args:
+            command_radps: Commanded (u_left, u_right) [rad/s].
+
+        Returns:
+            Motor targets (u_left, u_right) [rad/s] for this period.
+        """
+        cmd = np.clip(np.asarray(command_radps, dtype=float), -self.wheel_max_radps,
+                      self.wheel_max_radps)
+        if not np.all(np.isfinite(cmd)):
+            cmd = np.zeros(2)
+        if self._delay_steps > 0:
+            self._delay.append(cmd)
+            cmd = self._delay.popleft()
+        rest = self.config.rest_threshold_radps
+        at_rest = bool(np.all(np.abs(self._output) < rest))
+        wants_motion = bool(np.any(np.abs(cmd) >= rest))
+        if self.config.start_delay_s > 0.0:
+            if at_rest and wants_motion and not self._starting:
+                self._starting = True
+                self._start_timer_s = 0.0
+            if self._starting:
+                if not wants_motion:
+                    self._starting = False
+                else:
+                    self._start_timer_s += self.dt_s
+                    if self._start_timer_s < self.config.start_delay_s:
+                        cmd = np.zeros(2)
+                    else:
+                        self._starting = False
+        target = self._output + self._alpha * (cmd - self._output)
+        if self.config.max_wheel_accel_radps2 is not None:
+            step = self.config.max_wheel_accel_radps2 * self.dt_s
+            target = self._output + np.clip(target - self._output, -step, step)
+        if not at_rest or wants_motion:
+            self._output = target
+        else:
+            self._output = np.zeros(2)
+        return self._output.copy()
+
+
+class ArmActuator:
+    """Joint velocity targets of the arm [rad/s]: velocity limits, first-order loop, limit guard."""
+
+    def __init__(
+        self,
+        config: ArmDynamicsConfig,
+        dt_s: float,
+        lower_rad: np.ndarray,
+        upper_rad: np.ndarray,
+        velocity_limit_radps: np.ndarray,
+    ) -> None:
+        """Create the actuator at rest.
+
+        Args:
+            config: Joint loop dynamics.
+            dt_s: Update period [s].
+            lower_rad: Joint position lower limits [rad], (n,).
+            upper_rad: Joint position upper limits [rad], (n,).
+            velocity_limit_radps: Joint speed limits [rad/s], (n,).
+        """
+        self.config = config
+        self.dt_s = float(dt_s)
+        self.lower_rad = np.asarray(lower_rad, dtype=float)
+        self.upper_rad = np.asarray(upper_rad, dtype=float)
+        self.velocity_limit_radps = np.asarray(velocity_limit_radps, dtype=float)
+        self._alpha = lag_coefficient(self.dt_s, config.time_constant_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to rest."""
+        self._output = np.zeros(self.lower_rad.shape[0])
+
+    @property
+    def output_radps(self) -> np.ndarray:
+        """Current joint velocity targets [rad/s] (a copy)."""
+        return self._output.copy()
+
+    def guard(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> np.ndarray:
+        """Remove the motion that would cross a joint limit (minus the margin) within one period.
+
+        Args:
+            q_rad: Measured joint positions [rad].
+            qd_radps: Joint velocities to check [rad/s].
+
+        Returns:
+            The velocities, each clipped so that q + qd * dt stays within the margin-shrunk limits
+            (motion away from a limit is always allowed).
+        """
+        margin = self.config.position_margin_rad
+        q = np.asarray(q_rad, dtype=float)
+        room_up = np.maximum(self.upper_rad - margin - q, 0.0) / self.dt_s
+        room_down = np.minimum(self.lower_rad + margin - q, 0.0) / self.dt_s
+        return np.clip(qd_radps, room_down, room_up)
+
+    def update(self, command_radps: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
+        """Advance one period.
+
+        Args:
+            command_radps: Commanded joint velocities [rad/s], (n,).
+            q_rad: Measured joint positions [rad], (n,).
+
+        Returns:
+            Joint velocity targets [rad/s] for this period.
+        """
+        cmd = np.asarray(command_radps, dtype=float)
+        if cmd.shape != self._output.shape or not np.all(np.isfinite(cmd)):
+            cmd = np.zeros_like(self._output)
+        cmd = np.clip(cmd, -self.velocity_limit_radps, self.velocity_limit_radps)
+        self._output = self._output + self._alpha * (cmd - self._output)
+        self._output = self.guard(q_rad, self._output)
+        return self._output.copy()

@@ -1,0 +1,232 @@
+"""Running-graph tests: the ``pybullet_sim`` node as a subprocess, probed through ROS.
+
+Sim time runs faster than real time; deadlines are generous and only guard against hangs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+from typing import Callable
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from mm_description import robot_params  # noqa: E402
+
+P = robot_params()
+RTF = 3.0
+
+
+def start_node(*params: str) -> subprocess.Popen:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    args = [sys.executable, "-m", "mm_sim_bridge.node", "--ros-args",
+            "-p", f"real_time_factor:={RTF}"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+def stop_node(proc: subprocess.Popen) -> str:
+    proc.terminate()
+    try:
+        out, _ = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out.decode(errors="replace")
+
+
+class Probe:
+    """Test-side node: latest messages and counters."""
+
+    def __init__(self) -> None:
+        self.node = rclpy.create_node("sim_bridge_probe")
+        self.joint_states: list[JointState] = []
+        self.odom: list[Odometry] = []
+        self.truth: list[Odometry] = []
+        self.clock: list[Clock] = []
+        self.status: list[DiagnosticArray] = []
+        n = self.node
+        n.create_subscription(JointState, "/joint_states", self.joint_states.append, 50)
+        n.create_subscription(Odometry, "/odom", self.odom.append, 50)
+        n.create_subscription(Odometry, "/ground_truth/odom", self.truth.append, 50)
+        n.create_subscription(Clock, "/clock", self.clock.append, 50)
+        n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 10)
+        self.cmd_vel = n.create_publisher(Twist, "/cmd_vel", 10)
+        self.arm_js = n.create_publisher(JointState, "/arm/joint_velocity_command", 10)
+        self.arm_array = n.create_publisher(Float64MultiArray,
+                                            "/joint_group_velocity_controller/command", 10)
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float = 30.0,
+                   every: Callable[[], None] | None = None) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if every is not None:
+                every()
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+            if condition():
+                return True
+        return False
+
+    def sim_time(self) -> float:
+        if not self.clock:
+            return 0.0
+        c = self.clock[-1].clock
+        return c.sec + 1e-9 * c.nanosec
+
+    def spin_sim(self, duration_s: float, every: Callable[[], None] | None = None) -> None:
+        end = self.sim_time() + duration_s
+        assert self.spin_until(lambda: self.sim_time() >= end, every=every)
+
+    def arm_velocity(self, index: int) -> float:
+        js = self.joint_states[-1]
+        return js.velocity[list(js.name).index(P.arm_joints[index])]
+
+    def wheel_speed(self) -> float:
+        js = self.joint_states[-1]
+        return max(abs(js.velocity[list(js.name).index(n)]) for n in P.wheel_joints)
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def sim_node(ros_context):
+    proc = start_node()
+    probe = Probe()
+    ok = probe.spin_until(lambda: len(probe.joint_states) > 5 and len(probe.clock) > 5)
+    if not ok:
+        out = stop_node(proc)
+        pytest.fail(f"pybullet_sim did not come up:\n{out}")
+    yield probe
+    probe.node.destroy_node()
+    out = stop_node(proc)
+    assert "Traceback" not in out, out
+
+
+def test_topics_types_and_rates(sim_node) -> None:
+    probe = sim_node
+    topics = dict(probe.node.get_topic_names_and_types())
+    expected = {
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/odom": "nav_msgs/msg/Odometry",
+        "/ground_truth/odom": "nav_msgs/msg/Odometry",
+        "/clock": "rosgraph_msgs/msg/Clock",
+        "/sim/status": "diagnostic_msgs/msg/DiagnosticArray",
+        "/cmd_vel": "geometry_msgs/msg/Twist",
+    }
+    for name, type_name in expected.items():
+        assert type_name in topics.get(name, []), (name, topics.get(name))
+    start_js, start_t = len(probe.joint_states), probe.sim_time()
+    probe.spin_sim(2.0)
+    js = probe.joint_states[-1]
+    assert list(js.name) == list(P.wheel_joints) + list(P.arm_joints)
+    assert all(math.isfinite(v) for v in list(js.position) + list(js.velocity))
+    assert js.header.stamp.sec + js.header.stamp.nanosec > 0
+    rate = (len(probe.joint_states) - start_js) / (probe.sim_time() - start_t)
+    assert 50.0 < rate < 150.0  # configured 100 Hz in sim time (loose bound, not a timing test)
+    odom = probe.odom[-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    assert probe.truth[-1].child_frame_id == "base_link"
+    stamps = [c.clock.sec + 1e-9 * c.clock.nanosec for c in probe.clock[-20:]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+
+
+def test_cmd_vel_drives_and_watchdog_zeroes_stale_command(sim_node) -> None:
+    probe = sim_node
+    twist = Twist()
+    twist.linear.x = 0.3
+    probe.spin_sim(2.5, every=lambda: probe.cmd_vel.publish(twist))
+    assert probe.truth[-1].twist.twist.linear.x > 0.1
+    assert probe.wheel_speed() > 0.5
+    # stop publishing: after the 0.5 s watchdog and a few lag time constants, the base is still
+    probe.spin_sim(3.5)
+    assert probe.wheel_speed() < 0.05
+    assert abs(probe.truth[-1].twist.twist.linear.x) < 0.02
+
+
+def _arm_js(names: list[str], velocities: list[float]) -> JointState:
+    msg = JointState()
+    msg.name = names
+    msg.velocity = velocities
+    return msg
+
+
+def test_bad_arm_commands_rejected_robot_holds(sim_node) -> None:
+    probe = sim_node
+    names = list(P.arm_joints)
+    bad = [
+        _arm_js(names[:6], [0.5] * 6),  # missing a joint
+        _arm_js(names[:6] + ["wrist_joint_x"], [0.5] * 7),  # unknown name
+        _arm_js(names, [0.5] * 6 + [math.nan]),  # NaN
+        _arm_js(names, [0.5] * 5),  # velocity count mismatch
+    ]
+    for msg in bad:
+        probe.spin_sim(0.3, every=lambda m=msg: probe.arm_js.publish(m))
+        assert abs(probe.arm_velocity(0)) < 0.02, msg
+    short = Float64MultiArray(data=[0.5] * 6)
+    probe.spin_sim(0.3, every=lambda: probe.arm_array.publish(short))
+    assert abs(probe.arm_velocity(0)) < 0.02
+    inf = Float64MultiArray(data=[math.inf] + [0.0] * 6)
+    probe.spin_sim(0.3, every=lambda: probe.arm_array.publish(inf))
+    assert abs(probe.arm_velocity(0)) < 0.02
+    twist = Twist()
+    twist.angular.z = math.nan
+    probe.spin_sim(0.5, every=lambda: probe.cmd_vel.publish(twist))
+    assert probe.wheel_speed() < 0.05
+    # a good command, in a shuffled name order, moves the arm; then the 0.1 s watchdog stops it
+    good = _arm_js(names[::-1], [0.0] * 6 + [0.3])
+    probe.spin_sim(0.5, every=lambda: probe.arm_js.publish(good))
+    assert probe.arm_velocity(0) == pytest.approx(0.3, abs=0.05)
+    probe.spin_sim(0.5)
+    assert abs(probe.arm_velocity(0)) < 0.02
+    ok = Float64MultiArray(data=[0.0] * 6 + [0.3])
+    probe.spin_sim(0.5, every=lambda: probe.arm_array.publish(ok))
+    assert probe.arm_velocity(6) == pytest.approx(0.3, abs=0.05)
+
+
+def _call(probe: Probe, name: str, value: bool) -> SetBool.Response:
+    client = probe.node.create_client(SetBool, name)
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(SetBool.Request(data=value))
+    assert probe.spin_until(future.done, timeout_s=10.0)
+    probe.node.destroy_client(client)
+    return future.result()
+
+
+def _status_value(probe: Probe, key: str) -> str:
+    values = {kv.key: kv.value for kv in probe.status[-1].status[0].values}
+    return values[key]
+
+
+def test_setbool_services_place_and_remove_obstacles(sim_node) -> None:
+    probe = sim_node
+    assert _call(probe, "/sim/block_base", True).success
+    assert _call(probe, "/sim/block_arm", True).success
+    n = len(probe.status)
+    assert probe.spin_until(lambda: len(probe.status) > n + 1, timeout_s=10.0)
+    assert _status_value(probe, "base_blocked") == "True"
+    assert _status_value(probe, "arm_blocked") == "True"
+    assert _call(probe, "/sim/block_base", False).success
+    assert _call(probe, "/sim/block_arm", False).success
+    n = len(probe.status)
+    assert probe.spin_until(lambda: len(probe.status) > n + 1, timeout_s=10.0)
+    assert _status_value(probe, "base_blocked") == "False"
+    assert probe.status[-1].status[0].level == DiagnosticStatus.OK
