@@ -1,0 +1,47 @@
+# The simulated graph: PyBullet stand-in + the coordination nodes + a Joy player.
+# Started by `scripts/mm graph --config config/graph_sim.yaml` (project launcher) or by
+# `ros2 launch mm_bringup graph.launch.py config:=<this file>` on a ROS install.
+# Format: mm_bringup/graph_config.py. Node parameters not set here take the node's defaults.
+graph:
+  name: sim
+  use_sim_time: true          # every node follows /clock from the stand-in
+  ready_timeout: 60.0         # s, for every node to appear in the ROS graph
+  stop_timeout: 5.0           # s, per step of SIGINT -> SIGTERM -> SIGKILL
+  nodes:
+    - name: pybullet_sim
+      package: mm_sim_bridge
+      executable: pybullet_sim
+      module: mm_sim_bridge.node
+      required: true          # no robot, no graph
+    - name: spaceball_teleop
+      package: mm_coordination
+      executable: spaceball_teleop
+      module: mm_coordination.nodes.spaceball_teleop
+      required: true
+    - name: motion_plan
+      package: mm_coordination
+      executable: motion_plan
+      module: mm_coordination.nodes.motion_plan
+      required: true
+    - name: perceptive_reference
+      package: mm_coordination
+      executable: perceptive_reference
+      module: mm_coordination.nodes.perceptive_reference
+      required: true
+    - name: coordination_controller
+      package: mm_coordination
+      executable: coordination_controller
+      module: mm_coordination.nodes.coordination_controller
+      required: true
+      parameters:
+        method: perceptive    # perceptive | perceptive_paper | traditional
+    - name: joy_player
+      package: mm_bringup
+      executable: joy_player
+      module: mm_bringup.joy_player
+      parameters:
+        profile: straight_line                     # E1-like: EE along world y
+        profile_params: "{axis: 1, level: 0.5, start_delay: 2.0, duration: 10.0}"  # s, dimensionless level
+        rate_hz: 50.0                              # Hz
+        deadman_button: -1                         # -1: no button held
+        on_end: zeros                              # keep sending a still puck at the end

@@ -1,0 +1,448 @@
+"""Record graph topics into a rosbag2 directory (MCAP + metadata.yaml) with rosbags.
+
+``scripts/mm record --out DIR [topics...]`` or the ``recorder`` executable (as a graph node, give
+its command line in the graph YAML: ``arguments: [--out, DIR, /topic, ...]``; ``--ros-args`` after
+it are honoured, e.g. the ``__node`` remapping).
+
+- Topic types are discovered from the ROS graph at run time; topics are subscribed as they
+  appear, late ones included. Subscriptions are raw (serialized CDR bytes, no deserialization).
+- QoS adapts to the publishers, as ``ros2 bag record`` does: reliable if every publisher is
+  reliable, transient-local if every publisher is (latched topics such as ``/mm/plan`` then
+  deliver their history to the recorder). The publishers' offered QoS go into the metadata.
+- Messages are stamped with their receive time [ns] (system time, or ROS time with
+  ``--use-sim-time``).
+- SIGINT and SIGTERM set a flag; the spin loop ends, pending messages are drained and the
+  writer is closed normally (MCAP summary, footer, metadata.yaml). The rosbags ``with`` block
+  is not used, since rosbags aborts the bag when the block exits by an exception.
+- SIGKILL: the MCAP chunk being filled is lost, nothing else. Chunks are closed and flushed to
+  the OS every ``chunk_kib`` KiB or ``flush_period_s`` seconds, whichever comes first;
+  ``scripts/mm recover DIR`` rebuilds a readable bag from what is on disk.
+- An existing output path is an error (exit code 2); nothing is overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness
+from rosbags.interfaces import QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+
+from mm_bringup.recover import BagError
+
+__all__ = [
+    "DEFAULT_TOPICS",
+    "BagError",
+    "ChunkedBagWriter",
+    "RecorderConfig",
+    "TopicStats",
+    "add_arguments",
+    "main",
+    "run",
+]
+
+#: The graph's topics (docs/interfaces.md), recorded when no topic is named.
+DEFAULT_TOPICS: tuple[str, ...] = (
+    "/spacenav/joy",
+    "/mm/ee_twist_desired",
+    "/cmd_vel",
+    "/arm/joint_velocity_command",
+    "/joint_states",
+    "/odom",
+    "/ground_truth/odom",
+    "/clock",
+    "/mm/plan",
+    "/mm/perceptive_reference",
+    "/mm/ee_pose_desired",
+    "/mm/ee_pose_measured",
+    "/mm/status",
+    "/mm/teleop/status",
+    "/sim/status",
+    "/diagnostics",
+)
+
+#: Never recorded with ``--all`` (ROS infrastructure).
+EXCLUDED_WITH_ALL: tuple[str, ...] = ("/rosout", "/parameter_events")
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Recorder settings.
+
+    Attributes:
+        out: Bag directory to create; must not exist.
+        topics: Topics to record (absolute names).
+        all_topics: Record every topic that appears (except /rosout, /parameter_events).
+        chunk_kib: MCAP chunk size [KiB]; a SIGKILL loses at most one chunk.
+        flush_period_s: Close and flush the current chunk at least this often [s] (0: only by size).
+        discovery_period_s: Period of the graph scan for new topics [s].
+        depth: Subscription history depth [messages] (keep-last).
+        use_sim_time: Stamp messages with ROS time (``/clock``) instead of system time.
+        duration_s: Stop by itself after this long [s] (0: run until signalled).
+    """
+
+    out: Path
+    topics: tuple[str, ...] = DEFAULT_TOPICS
+    all_topics: bool = False
+    chunk_kib: int = 128
+    flush_period_s: float = 1.0
+    discovery_period_s: float = 0.25
+    depth: int = 1000
+    use_sim_time: bool = False
+    duration_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "topics", tuple(self.topics))
+        for topic in self.topics:
+            if not topic.startswith("/") or " " in topic:
+                raise BagError(f"{self.out}: topic {topic!r} must be an absolute ROS name")
+        if not self.topics and not self.all_topics:
+            raise BagError(f"{self.out}: no topic to record")
+        if not 1 <= self.chunk_kib <= 65536:
+            raise BagError(f"{self.out}: chunk_kib {self.chunk_kib} outside [1, 65536] KiB")
+        if self.flush_period_s < 0.0:
+            raise BagError(f"{self.out}: flush_period_s {self.flush_period_s} must be >= 0 s")
+        if self.discovery_period_s <= 0.0:
+            raise BagError(f"{self.out}: discovery_period_s {self.discovery_period_s} must be > 0 s")
+        if self.depth < 1:
+            raise BagError(f"{self.out}: depth {self.depth} must be >= 1")
+        if self.duration_s < 0.0:
+            raise BagError(f"{self.out}: duration_s {self.duration_s} must be >= 0 s")
+
+    def wants(self, topic: str) -> bool:
+        """Whether ``topic`` is to be recorded."""
+        if self.all_topics:
+            return topic not in EXCLUDED_WITH_ALL
+        return topic in self.topics
+
+
+@dataclass
+class TopicStats:
+    """Per-topic counters.
+
+    Attributes:
+        msgtype: ROS type name, e.g. ``sensor_msgs/msg/Joy``.
+        received: Messages handed to the callback.
+        written: Messages written to the bag.
+    """
+
+    msgtype: str
+    received: int = 0
+    written: int = 0
+
+
+class ChunkedBagWriter:
+    """A rosbags MCAP writer whose chunks are closed and flushed early.
+
+    rosbags 0.11.9 closes an MCAP chunk only past 1 MiB and never flushes the file before
+    ``close()``; this wrapper closes the pending chunk once it holds ``chunk_bytes`` or on
+    :meth:`flush`, and flushes the file to the OS, so a killed process loses one chunk at most.
+    It relies on two attributes of rosbags' ``McapWriter`` (``chunk``, ``close_chunk``), checked
+    at :meth:`open`.
+
+    Args:
+        path: Bag directory to create.
+        chunk_bytes: Chunk size [bytes].
+        version: rosbag2 metadata version (8 or 9).
+    """
+
+    def __init__(self, path: Path, chunk_bytes: int = 128 * 1024, version: int = 9) -> None:
+        self.path = Path(path)
+        self.chunk_bytes = chunk_bytes
+        if self.path.exists():
+            raise BagError(f"{self.path}: output path exists already; not overwriting")
+        self._writer = Writer(self.path, version=version, storage_plugin=StoragePlugin.MCAP)  # type: ignore[arg-type]
+        self._typestore = get_typestore(Stores.ROS2_JAZZY)
+        self._storage: Any = None
+
+    @property
+    def typestore(self) -> Any:
+        """The ROS 2 Jazzy type store that supplies message definitions."""
+        return self._typestore
+
+    def open(self) -> None:
+        """Create the directory and the MCAP file.
+
+        Raises:
+            BagError: the path appeared meanwhile, or rosbags is not the expected version.
+        """
+        try:
+            self._writer.open()
+        except WriterError as error:
+            raise BagError(f"{self.path}: {error}") from error
+        storage = self._writer.storage
+        if not (hasattr(storage, "chunk") and hasattr(storage, "close_chunk") and hasattr(storage, "bio")):
+            self._writer.abort()
+            raise BagError(f"{self.path}: this rosbags version has no MCAP chunk control (need 0.11.x)")
+        self._storage = storage
+
+    def knows(self, msgtype: str) -> bool:
+        """Whether the type store has a definition of ``msgtype``."""
+        return msgtype in self._typestore.types
+
+    def add_connection(self, topic: str, msgtype: str, qos: list[Qos]) -> Connection:
+        """Register a topic (message definition from the Jazzy type store)."""
+        try:
+            return self._writer.add_connection(topic, msgtype, typestore=self._typestore,
+                                               offered_qos_profiles=qos)
+        except WriterError as error:
+            raise BagError(f"{self.path}: topic {topic}: {error}") from error
+
+    def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
+        """Append one serialized message; closes the chunk when it is full."""
+        self._writer.write(connection, timestamp_ns, data)
+        if self._storage.chunk.bio.tell() >= self.chunk_bytes:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the pending chunk (if it holds a message) and flush the file to the OS."""
+        if self._storage is None or not self._storage.chunk.msgs:
+            return
+        self._storage.close_chunk()
+        self._storage.bio.flush()
+
+    def close(self) -> None:
+        """Write the summary, footer and metadata.yaml."""
+        if self._storage is None:
+            return
+        self._storage = None
+        try:
+            self._writer.close()
+        except (WriterError, OSError) as error:
+            raise BagError(f"{self.path}: closing the bag failed: {error}") from error
+
+
+def qos_to_rosbags(profile: Any) -> Qos:
+    """Convert an rclpy ``QoSProfile`` into a rosbags ``Qos`` (enum values coincide)."""
+
+    def qtime(duration: Any) -> QosTime:
+        ns = int(duration.nanoseconds)
+        return QosTime(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=qtime(profile.deadline),
+        lifespan=qtime(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=qtime(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def import_message_class(msgtype: str) -> type:
+    """``sensor_msgs/msg/Joy`` → the generated Python class.
+
+    Raises:
+        BagError: the type is not installed.
+    """
+    parts = msgtype.split("/")
+    if len(parts) != 3:
+        raise BagError(f"message type {msgtype!r} is not of the form pkg/msg/Name")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError) as error:
+        raise BagError(f"message type {msgtype} is not installed: {error}") from error
+
+
+def _build_node(config: RecorderConfig, bag: ChunkedBagWriter, node: Any) -> Any:
+    """Attach discovery and recording to an rclpy node; returns the stats table."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    stats: dict[str, TopicStats] = {}
+    warned: set[str] = set()
+    subscriptions: list[Any] = []
+    clock = node.get_clock()
+
+    def stamp() -> int:
+        return clock.now().nanoseconds if config.use_sim_time else time.time_ns()
+
+    def warn_once(topic: str, text: str) -> None:
+        if topic not in warned:
+            warned.add(topic)
+            node.get_logger().warning(f"{topic}: {text}; not recorded")
+
+    def subscribe(topic: str, msgtype: str, publishers: list[Any]) -> None:
+        try:
+            cls = import_message_class(msgtype)
+        except BagError as error:
+            warn_once(topic, str(error))
+            return
+        if not bag.knows(msgtype):
+            warn_once(topic, f"type {msgtype} has no definition in the ROS 2 Jazzy type store")
+            return
+        profiles = [info.qos_profile for info in publishers]
+        reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+        latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=config.depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        connection = bag.add_connection(topic, msgtype, [qos_to_rosbags(p) for p in profiles])
+        entry = TopicStats(msgtype)
+        stats[topic] = entry
+
+        def on_message(data: bytes) -> None:
+            entry.received += 1
+            try:
+                bag.write(connection, stamp(), data)
+            except Exception as error:  # noqa: BLE001 - never raise out of a callback; counted
+                warn_once(topic + " (write)", f"write failed: {error}")
+                return
+            entry.written += 1
+
+        subscriptions.append(node.create_subscription(cls, topic, on_message, qos, raw=True))
+        node.get_logger().info(
+            f"recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'}"
+            f"{', transient local' if latched else ''})")
+
+    def discover() -> None:
+        for topic, types in node.get_topic_names_and_types():
+            if topic in stats or not config.wants(topic):
+                continue
+            if len(types) != 1:
+                warn_once(topic, f"has several types {types}")
+                continue
+            publishers = node.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # only subscribers so far: wait for a publisher to learn its QoS
+            subscribe(topic, types[0], publishers)
+
+    node.create_timer(config.discovery_period_s, discover)
+    discover()
+    return stats
+
+
+def record(config: RecorderConfig, ros_args: list[str] | None = None, node_name: str = "mm_recorder") -> dict[str, TopicStats]:
+    """Record until SIGINT/SIGTERM (or ``duration_s``); returns per-topic counts.
+
+    Args:
+        config: Recorder settings.
+        ros_args: Extra ROS arguments (``--ros-args ...``), e.g. from a launcher.
+        node_name: Default node name (a ``__node`` remapping overrides it).
+
+    Raises:
+        BagError: the output exists, or the bag cannot be written.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    bag = ChunkedBagWriter(config.out, chunk_bytes=config.chunk_kib * 1024)
+    stop = {"flag": False}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    stats: dict[str, TopicStats] = {}
+    try:
+        node = rclpy.create_node(
+            node_name, context=context,
+            parameter_overrides=[Parameter("use_sim_time", value=config.use_sim_time)])
+        bag.open()
+        stats = _build_node(config, bag, node)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        started = time.monotonic()
+        last_flush = started
+        while not stop["flag"]:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if config.flush_period_s > 0.0 and now - last_flush >= config.flush_period_s:
+                bag.flush()
+                last_flush = now
+            if config.duration_s > 0.0 and now - started >= config.duration_s:
+                break
+        drain_until = time.monotonic() + 0.2  # s: take what DDS already delivered
+        while time.monotonic() < drain_until:
+            executor.spin_once(timeout_sec=0.01)
+        executor.remove_node(node)
+    finally:
+        try:
+            bag.close()
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    return stats
+
+
+def _summary(config: RecorderConfig, stats: dict[str, TopicStats]) -> str:
+    lines = [f"mm record: {config.out}: {sum(s.written for s in stats.values())} messages"]
+    for topic, entry in sorted(stats.items()):
+        lost = entry.received - entry.written
+        lines.append(f"  {topic} [{entry.msgtype}]: received {entry.received}, written {entry.written}"
+                     + (f", FAILED {lost}" if lost else ""))
+    missing = [t for t in config.topics if t not in stats] if not config.all_topics else []
+    if missing:
+        lines.append("  never seen: " + ", ".join(missing))
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``mm record`` and of the ``recorder`` executable."""
+    parser.add_argument("topics", nargs="*", help="topics to record (default: every graph topic)")
+    parser.add_argument("--out", "-o", type=Path, default=None, help="bag directory to create (must not exist)")
+    parser.add_argument("--all", action="store_true", dest="all_topics", help="record every topic that appears")
+    parser.add_argument("--chunk-kib", type=int, default=128, help="MCAP chunk size [KiB] (default 128)")
+    parser.add_argument("--flush-period", type=float, default=1.0,
+                        help="close and flush a chunk at least this often [s] (default 1.0)")
+    parser.add_argument("--use-sim-time", action="store_true", help="stamp with /clock time")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this long [s] (default: on signal)")
+
+
+def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
+    """``mm record``: 0 on success, 2 on a bad argument or an existing output."""
+    if args.out is None:
+        print("mm record: --out DIR is required", file=sys.stderr)
+        return 2
+    try:
+        config = RecorderConfig(
+            out=args.out, topics=tuple(args.topics) or DEFAULT_TOPICS, all_topics=args.all_topics,
+            chunk_kib=args.chunk_kib, flush_period_s=args.flush_period, use_sim_time=args.use_sim_time,
+            duration_s=args.duration)
+        if config.out.exists():
+            raise BagError(f"{config.out}: output path exists already; not overwriting (choose a new --out)")
+        stats = record(config, ros_args)
+    except BagError as error:
+        print(f"mm record: {error}", file=sys.stderr)
+        return 2
+    print(_summary(config, stats), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The ``recorder`` executable; accepts ``--ros-args`` after its own arguments."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        index = argv.index("--ros-args")
+        argv, ros_args = argv[:index], argv[index:]
+    parser = argparse.ArgumentParser(prog="recorder", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    return run(args, ["recorder", *ros_args] if ros_args else None)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
