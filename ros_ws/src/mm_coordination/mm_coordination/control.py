@@ -1,0 +1,496 @@
+"""Coordination controllers behind one interface: traditional (eq. 11-12), perceptive, perceptive_paper.
+
+All three turn a plan, a measurement and (for the perceptive ones) an s* estimate into a
+:class:`Command` that is finite, saturated to the velocity limits by one common factor and
+acceleration-limited. A missing or stale measurement or estimate gives a zero command (safe state).
+
+The perceptive controllers do not feed s* straight into the plan (the literal eq. 16, which parks
+the free subsystem ``r_dot / k`` ahead and lets the blocked one push at full speed). They follow a
+*governed reference* ``s_ref`` (see docs/coordination.md)::
+
+    s_ref_dot = s_dot_nom(s_ref) * clip((lead_max - (s_ref - s*)) / lead_ramp, 0, 1)
+    s_ref_dot <= sqrt(2 a_end (s_end - s_ref))          # brake into the plan end
+
+so ``s_ref`` never leads s* by more than ``lead_max_s``: when one subsystem stalls, s* stalls and
+both references stop within ``lead_max_s``; when it moves again, ``s_ref`` resumes by itself. With
+``lead_ramp_s == lead_max_s`` this is exactly design.md's ``sat(1 - (s_ref - s*)/Delta_s_max)``.
+
+- ``perceptive`` (default): base law of eq. 16 on (d, theta) at ``s_ref``; the arm closes the EE
+  loop in the world through the *measured* base pose and velocity:
+  ``qdot = J_a^+ [r_dot^d(s_ref) + k (r^d(s_ref) - r) - J_b J_adm (v, omega)_meas]``, null space
+  pulled toward the planned joints.
+- ``perceptive_paper``: base as above, arm tracks its own plan in the arm base frame (eq. 16).
+- ``traditional``: time-indexed ``r_dot = r_dot^d(t) + K (r^d(t) - r)`` through ``J_m^+`` with the
+  manipulability null-space term, the same resolver, gains and limits as the plan generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.path import matrix_from_quat
+from mm_coordination.perceptive import Estimate
+from mm_coordination.plan import COL_SDOT, ROW_SIZE, SL_P_EE_W, SL_QUAT_EE_W, Plan, PlanPoint
+from mm_coordination.redundancy import (
+    RedundancyResolver,
+    ResolverConfig,
+    nullspace_gradient,
+    velocity_limits,
+)
+
+__all__ = [
+    "CONTROL_METHODS",
+    "Command",
+    "Controller",
+    "ControllerConfig",
+    "Measurement",
+    "PerceptiveController",
+    "TraditionalController",
+    "dls_solve",
+    "make_controller",
+]
+
+CONTROL_METHODS = ("traditional", "perceptive", "perceptive_paper")
+
+
+class Measurement(NamedTuple):
+    """What the controller measures, all in odom / base_link.
+
+    Attributes:
+        t: Measurement time [s].
+        base_pose: (3,) odometry pose (x [m], y [m], theta [rad]); theta unwrapped.
+        base_velocity: (2,) measured (v [m/s], omega [rad/s]).
+        d: Measured signed travelled distance [m].
+        q_arm: (7,) measured arm joints [rad].
+    """
+
+    t: float
+    base_pose: np.ndarray
+    base_velocity: np.ndarray
+    d: float
+    q_arm: np.ndarray
+
+
+class Command(NamedTuple):
+    """One controller output.
+
+    Attributes:
+        v: Base forward speed command [m/s].
+        omega: Base yaw-rate command [rad/s].
+        u_wheels: (2,) wheel-side speeds (u_l, u_r) [rad/s], consistent with (v, omega).
+        qdot_arm: (7,) arm joint velocity command [rad/s].
+        p_ee_desired_in_world: (3,) desired EE position used [m].
+        quat_ee_desired_in_world: (4,) desired EE orientation used, (x, y, z, w).
+        s_ref: Reference path parameter used [m] (traditional: the s at the current time).
+        status: ``"tracking"``, ``"governed"`` (s_ref waits for s*), ``"end_of_plan"``,
+            ``"stale_measurement"``, ``"no_estimate"``, ``"no_plan"`` or ``"invalid_dt"``.
+        saturated: The velocity saturation scaled the command.
+        accel_limited: The acceleration limit changed the command.
+        safe_stop: The command is the zero safe state.
+    """
+
+    v: float
+    omega: float
+    u_wheels: np.ndarray
+    qdot_arm: np.ndarray
+    p_ee_desired_in_world: np.ndarray
+    quat_ee_desired_in_world: np.ndarray
+    s_ref: float
+    status: str
+    saturated: bool
+    accel_limited: bool
+    safe_stop: bool
+
+
+def _default_resolver() -> ResolverConfig:
+    return ResolverConfig(method="dls", manipulability_gain=2.0, joint_limit_gain=0.2)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and limits shared by the three controllers.
+
+    Attributes:
+        gain_ee_per_s: EE pose gain K_r (traditional) and k_a (both perceptive arms) [1/s].
+        gain_base_per_s: k_b of the perceptive base law on (d, theta) [1/s].
+        gain_arm_nullspace_per_s: Null-space pull of the perceptive arms toward the planned joints [1/s].
+        lead_max_s: Largest lead of s_ref over s* [m of s].
+        lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
+        end_decel_s_per_s2: Deceleration of s_ref into the plan end [m/s^2 of s].
+        measurement_timeout_s: Older measurements give the safe state [s].
+        estimate_timeout_s: Older s* estimates give the safe state [s].
+        resolver: Whole-body redundancy resolution of the traditional controller.
+        arm_resolver: Arm-only resolution of the perceptive controllers.
+        nullspace_every: Traditional: recompute the manipulability gradient every this many steps.
+        acceleration_limits: Apply the base and arm acceleration limits of the description.
+    """
+
+    gain_ee_per_s: float = 5.0
+    gain_base_per_s: float = 2.0
+    gain_arm_nullspace_per_s: float = 1.0
+    lead_max_s: float = 0.03
+    lead_ramp_s: float = 0.01
+    end_decel_s_per_s2: float = 1.0
+    measurement_timeout_s: float = 0.2
+    estimate_timeout_s: float = 0.2
+    resolver: ResolverConfig = field(default_factory=_default_resolver)
+    arm_resolver: ResolverConfig = field(default_factory=lambda: ResolverConfig(method="dls"))
+    nullspace_every: int = 10
+    acceleration_limits: bool = True
+
+    def __post_init__(self) -> None:
+        for name in (
+            "gain_ee_per_s",
+            "gain_base_per_s",
+            "lead_max_s",
+            "lead_ramp_s",
+            "end_decel_s_per_s2",
+            "measurement_timeout_s",
+            "estimate_timeout_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not (math.isfinite(self.gain_arm_nullspace_per_s) and self.gain_arm_nullspace_per_s >= 0.0):
+            raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
+        if self.lead_ramp_s > self.lead_max_s:
+            raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
+        if self.nullspace_every < 1:
+            raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
+
+
+def dls_solve(config: ResolverConfig, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
+    """Damped least squares with a null-space term, for the control loop (no weights).
+
+    The rule of ``redundancy.RedundancyResolver`` with ``method="dls"`` (damping
+    ``lambda^2 = damping_max^2 (1 - (sigma_min / singular_threshold)^2)`` below the threshold, exact
+    null-space projector), through one 6 x 6 solve instead of an eigen-decomposition when no
+    damping is needed. Checked against the resolver in the tests.
+
+    Args:
+        config: Supplies ``damping_max`` and ``singular_threshold``.
+        jacobian: (6, n) task Jacobian, full row rank.
+        twist: (6,) task velocity.
+        u0: (n,) secondary velocity projected into the null space.
+    """
+    gram = jacobian @ jacobian.T
+    sigma2_min = float(np.linalg.eigvalsh(gram)[0])
+    sigma_min = math.sqrt(max(sigma2_min, 0.0))
+    threshold = config.singular_threshold
+    if sigma_min >= threshold:
+        y = np.linalg.solve(gram, twist - jacobian @ u0)
+        return jacobian.T @ y + u0
+    ratio = sigma_min / threshold
+    lam2 = config.damping_max * config.damping_max * (1.0 - ratio * ratio)
+    damped = gram + lam2 * np.eye(gram.shape[0])
+    u = jacobian.T @ np.linalg.solve(damped, twist)
+    if sigma2_min > 1e-16:
+        u += u0 - jacobian.T @ np.linalg.solve(gram, jacobian @ u0)
+    return u
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Controller:
+    """Common part: limits, safe state, acceleration limiting. Subclasses implement :meth:`step`.
+
+    Args:
+        model: Kinematic model (the controller's slip factor).
+        config: Gains and limits.
+    """
+
+    method = "base"
+
+    def __init__(self, model: WholeBodyModel, config: ControllerConfig | None = None) -> None:
+        self.model = model
+        self.config = config if config is not None else ControllerConfig()
+        self._limits = velocity_limits(model)
+        self._inv_limits = 1.0 / self._limits
+        params = model.params
+        self._v_cap = params.base_max_linear_mps
+        self._w_cap = params.base_max_angular_radps
+        self._a_lin = params.base_max_linear_accel_mps2
+        self._a_ang = params.base_max_angular_accel_radps2
+        self._a_arm = params.arm_max_joint_accel_radps2
+        self._buf = np.empty(ROW_SIZE)
+        self._error = np.empty(6)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous command (acceleration limiter) and any reference state."""
+        self._u_prev = np.zeros(self.model.n_u)
+
+    def _zero(self, status: str, s_ref: float = 0.0) -> Command:
+        self._u_prev = np.zeros(self.model.n_u)
+        zero3 = np.zeros(3)
+        return Command(0.0, 0.0, np.zeros(2), np.zeros(7), zero3, np.array([0.0, 0.0, 0.0, 1.0]), s_ref, status, False, False, True)
+
+    def _stale(self, measurement: Measurement | None, t_now: float) -> bool:
+        return measurement is None or not (t_now - measurement.t <= self.config.measurement_timeout_s)
+
+    def _pose_error(self, point: PlanPoint, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        err = self._error
+        err[:3] = point.p_ee_in_world - position
+        err[3:] = pin.log3(matrix_from_quat(point.quat_ee_in_world) @ rotation.T)
+        return err
+
+    def _saturate(self, u: np.ndarray) -> tuple[np.ndarray, float]:
+        """One common factor for the per-coordinate limits and the base caps (keeps direction).
+
+        Same rule as ``redundancy.saturate_whole_body`` (checked against it in the tests), with
+        fewer temporaries for the control loop.
+        """
+        peak = float(np.max(np.abs(u) * self._inv_limits))
+        if not math.isfinite(peak):
+            return np.zeros_like(u), 0.0
+        factor = 1.0 / peak if peak > 1.0 else 1.0
+        ju = self.model.J_u
+        u_l, u_r = float(u[0]) * factor, float(u[1]) * factor
+        v = abs(ju[0, 0] * u_l + ju[0, 1] * u_r)
+        w = abs(ju[1, 0] * u_l + ju[1, 1] * u_r)
+        extra = 1.0
+        if v > self._v_cap:
+            extra = self._v_cap / v
+        if w > self._w_cap:
+            extra = min(extra, self._w_cap / w)
+        factor *= extra
+        return (u * factor if factor < 1.0 else u), factor
+
+    def _finish(self, u: np.ndarray, point: PlanPoint, s_ref: float, status: str, dt: float) -> Command:
+        u, factor = self._saturate(u)
+        saturated = factor < 1.0
+        limited = False
+        ju = self.model.J_u
+        if self.config.acceleration_limits:
+            du = u - self._u_prev
+            du_l, du_r = float(du[0]), float(du[1])
+            dv = abs(ju[0, 0] * du_l + ju[0, 1] * du_r)
+            dw = abs(ju[1, 0] * du_l + ju[1, 1] * du_r)
+            k_base = 1.0
+            if dv > self._a_lin * dt:
+                k_base = self._a_lin * dt / dv
+            if dw > self._a_ang * dt:
+                k_base = min(k_base, self._a_ang * dt / dw)
+            peak = float(np.max(np.abs(du[2:])))
+            k_arm = min(1.0, self._a_arm * dt / peak) if peak > 0.0 else 1.0
+            if k_base < 1.0 or k_arm < 1.0:
+                limited = True
+                du[:2] *= k_base
+                du[2:] *= k_arm
+                u = self._u_prev + du
+        if not np.all(np.isfinite(u)):
+            return self._zero("invalid_command", s_ref)
+        self._u_prev = u
+        u_l, u_r = float(u[0]), float(u[1])
+        row = point.row.copy()  # the plan's buffer is reused by the next step
+        return Command(
+            ju[0, 0] * u_l + ju[0, 1] * u_r,
+            ju[1, 0] * u_l + ju[1, 1] * u_r,
+            u[:2],  # u is fresh every step and never modified afterwards: views are safe
+            u[2:],
+            row[SL_P_EE_W],
+            row[SL_QUAT_EE_W],
+            s_ref,
+            status,
+            saturated,
+            limited,
+            False,
+        )
+
+    def step(
+        self,
+        plan: Plan,
+        measurement: Measurement | None,
+        estimate: Estimate | None,
+        t_now: float,
+        dt: float,
+    ) -> Command:
+        """Compute one command.
+
+        Args:
+            plan: The motion plan (may grow between calls).
+            measurement: Latest measurement, or None.
+            estimate: Latest s* estimate (perceptive controllers), or None.
+            t_now: Current time [s] (same clock as the plan's nominal time and the measurements).
+            dt: Control period [s].
+        """
+        raise NotImplementedError
+
+
+class TraditionalController(Controller):
+    """Time-indexed task-space control through the whole-body ``J_m^+`` (eq. 11-12), the baseline."""
+
+    method = "traditional"
+
+    def reset(self) -> None:
+        super().reset()
+        self._resolver = RedundancyResolver(self.config.resolver)
+        self._u0 = np.zeros(self.model.n_u)
+        self._steps = 0
+
+    def step(self, plan: Plan, measurement: Measurement | None, estimate: Estimate | None, t_now: float, dt: float) -> Command:
+        del estimate
+        if not (math.isfinite(dt) and dt > 0.0):
+            return self._zero("invalid_dt")
+        if self._stale(measurement, t_now):
+            return self._zero("stale_measurement")
+        if len(plan) == 0:
+            return self._zero("no_plan")
+        assert measurement is not None
+        point = plan.at_time(t_now, self._buf)
+        kin = self.model.kinematics(measurement.base_pose, measurement.q_arm)
+        pose = kin.pose_ee_in_world
+        twist = point.twist_ee_in_world + self.config.gain_ee_per_s * self._pose_error(point, pose.translation, pose.rotation)
+        if self._steps % self.config.nullspace_every == 0:
+            self._u0 = nullspace_gradient(self.model, measurement.q_arm, self.config.resolver)
+        self._steps += 1
+        u = self._resolver.solve(kin.jacobian_m, twist, self._u0)
+        status = "end_of_plan" if t_now > plan.t_end + dt else "tracking"
+        return self._finish(u, point, point.s, status, dt)
+
+
+class PerceptiveController(Controller):
+    """Coordination in the perceptive reference frame with a governed reference ``s_ref`` (eq. 16).
+
+    Args:
+        model: Kinematic model.
+        config: Gains and limits.
+        compensate: True for ``perceptive`` (arm closes the EE loop in the world through the
+            measured base), False for ``perceptive_paper`` (arm tracks its plan in its base frame).
+    """
+
+    def __init__(self, model: WholeBodyModel, config: ControllerConfig | None = None, compensate: bool = True) -> None:
+        self.compensate = compensate
+        self.method = "perceptive" if compensate else "perceptive_paper"
+        super().__init__(model, config)
+        rot_mount = model.pose_arm_base_in_base.rotation.copy()
+        self._rot_mount = rot_mount
+        self._p_mount = model.pose_arm_base_in_base.translation.copy()
+        self._rot6 = np.zeros((6, 6))
+
+    def reset(self) -> None:
+        super().reset()
+        self._resolver = RedundancyResolver(self.config.arm_resolver)
+        self._s_ref: float | None = None
+
+    @property
+    def s_ref(self) -> float | None:
+        """The governed reference [m of s] (None before the first valid step)."""
+        return self._s_ref
+
+    def _solve_arm(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
+        cfg = self.config.arm_resolver
+        if cfg.method == "dls" and cfg.weights is None:
+            return dls_solve(cfg, jacobian, twist, u0)
+        return self._resolver.solve(jacobian, twist, u0)
+
+    def _advance(self, plan: Plan, s_star: float, dt: float) -> tuple[float, float, str]:
+        """Move s_ref; returns (s_ref, s_ref_dot, status)."""
+        cfg = self.config
+        s_ref = self._s_ref if self._s_ref is not None else s_star
+        n = len(plan)
+        s_end = plan.s_end
+        i, _ = plan.segment_at(s_ref)
+        sdot_nom = float(plan._rows[min(i + 1, n - 1), COL_SDOT])
+        ratio = (cfg.lead_max_s - (s_ref - s_star)) / cfg.lead_ramp_s
+        ratio = min(1.0, max(0.0, ratio))
+        sdot = sdot_nom * ratio
+        brake = math.sqrt(2.0 * cfg.end_decel_s_per_s2 * max(s_end - s_ref, 0.0))
+        sdot = min(sdot, brake)
+        s_ref = min(s_ref + sdot * dt, s_end)
+        self._s_ref = s_ref
+        if s_ref >= s_end:
+            status = "end_of_plan"
+            sdot = 0.0
+        elif ratio < 1.0:
+            status = "governed"
+        else:
+            status = "tracking"
+        return s_ref, sdot, status
+
+    def step(self, plan: Plan, measurement: Measurement | None, estimate: Estimate | None, t_now: float, dt: float) -> Command:
+        cfg = self.config
+        if not (math.isfinite(dt) and dt > 0.0):
+            return self._zero("invalid_dt")
+        if self._stale(measurement, t_now):
+            return self._zero("stale_measurement", self._s_ref or 0.0)
+        if len(plan) == 0:
+            return self._zero("no_plan")
+        if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
+            return self._zero("no_estimate", self._s_ref or 0.0)
+        assert measurement is not None
+        s_ref, sdot_ref, status = self._advance(plan, estimate.s_star, dt)
+        point = plan.at(s_ref, self._buf)
+        sdot_nom = point.sdot
+        scale = sdot_ref / sdot_nom if sdot_nom > 1e-12 else 0.0
+        model = self.model
+        u = np.empty(model.n_u)
+        # base: eq. 16 on (d, theta)
+        base_pose = measurement.base_pose
+        vw_ff = point.base_velocity
+        k_b = cfg.gain_base_per_s
+        v = float(vw_ff[0]) * scale + k_b * (point.d - measurement.d)
+        omega = float(vw_ff[1]) * scale + k_b * _wrap(float(point.base_pose[2]) - float(base_pose[2]))
+        ju_inv = model._J_u_inv
+        u[0] = ju_inv[0, 0] * v + ju_inv[0, 1] * omega
+        u[1] = ju_inv[1, 0] * v + ju_inv[1, 1] * omega
+        # arm
+        q = measurement.q_arm
+        kin = model.kinematics(base_pose, q)
+        pose = kin.pose_ee_in_world
+        u0 = cfg.gain_arm_nullspace_per_s * (point.q_arm - q)
+        k_a = cfg.gain_ee_per_s
+        if self.compensate:
+            twist = point.twist_ee_in_world * scale
+            twist += k_a * self._pose_error(point, pose.translation, pose.rotation)
+            twist -= kin.jacobian_base_adm @ measurement.base_velocity
+            u[2:] = self._solve_arm(kin.jacobian_arm_world, twist, u0)
+        else:
+            theta = float(base_pose[2])
+            c, s = math.cos(theta), math.sin(theta)
+            rot_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            rot_a = rot_base @ self._rot_mount
+            p_a = rot_base @ self._p_mount
+            p_a[0] += base_pose[0]
+            p_a[1] += base_pose[1]
+            rot_t = rot_a.T
+            position_a = rot_t @ (pose.translation - p_a)
+            rotation_a = rot_t @ pose.rotation
+            rot6 = self._rot6
+            rot6[:3, :3] = rot_t
+            rot6[3:, 3:] = rot_t
+            jac_a = rot6 @ kin.jacobian_arm_world
+            err = self._error
+            err[:3] = point.p_ee_in_arm_base - position_a
+            err[3:] = pin.log3(matrix_from_quat(point.quat_ee_in_arm_base) @ rotation_a.T)
+            twist = jac_a @ (point.qdot_arm * scale) + k_a * err
+            u[2:] = self._solve_arm(jac_a, twist, u0)
+        return self._finish(u, point, s_ref, status, dt)
+
+
+def make_controller(method: str, model: WholeBodyModel, config: ControllerConfig | None = None) -> Controller:
+    """Build a controller by name.
+
+    Args:
+        method: ``"traditional"``, ``"perceptive"`` (default elsewhere) or ``"perceptive_paper"``.
+        model: Kinematic model.
+        config: Gains and limits (defaults when None).
+
+    Raises:
+        ValueError: unknown method.
+    """
+    if method == "traditional":
+        return TraditionalController(model, config)
+    if method == "perceptive":
+        return PerceptiveController(model, config, compensate=True)
+    if method == "perceptive_paper":
+        return PerceptiveController(model, config, compensate=False)
+    raise ValueError(f"unknown control method {method!r}; expected one of {CONTROL_METHODS}")

@@ -1,0 +1,631 @@
+"""Motion plan indexed by the path parameter s, and its streaming generator (eq. 13-14).
+
+A plan is a table of samples, one row of ``ROW_SIZE`` float64 per sample (the same flat layout is
+what the ROS graph ships in ``std_msgs/Float64MultiArray`` chunks). Column layout (``COL_*`` and
+``SL_*`` below):
+
+==========  =====  ==============================================================  ===========
+field       cols   meaning                                                         units
+==========  =====  ==============================================================  ===========
+s           1      path parameter, strictly increasing                             m
+t           1      nominal time at which the reference reached this sample          s
+p_ee_w      3      EE reference position in the world (odom)                       m
+quat_ee_w   4      EE reference orientation in the world, (x, y, z, w), continuous  -
+base        3      ideal base pose (x, y, theta); theta unwrapped (continuous)      m, m, rad
+d           1      ideal signed travelled distance of the base                     m
+q_arm       7      ideal arm joints                                                rad
+p_ee_a      3      ideal EE position in the arm base frame                         m
+quat_ee_a   4      ideal EE orientation in the arm base frame                      -
+v_w         2      nominal base (v, omega) over the segment ending here            m/s, rad/s
+qdot_arm    7      nominal arm joint rates over the segment ending here            rad/s
+sdot        1      nominal ds/dt over the segment ending here                      m/s
+twist_ee_w  6      nominal EE twist (world-aligned) over the segment ending here   m/s, rad/s
+==========  =====  ==============================================================  ===========
+
+Positions, joints and base quantities are interpolated linearly in s, orientations by slerp, so
+:meth:`Plan.at` is exact at the samples. Velocity columns describe the segment that *ends* at a
+sample (they are exactly ``(row[i+1] - row[i]) / dt``), so they are held constant over a segment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.path import matrix_from_quat, path_increment, quat_from_matrix, quat_slerp
+from mm_coordination.redundancy import (
+    RedundancyResolver,
+    ResolverConfig,
+    nullspace_gradient,
+    saturate_whole_body,
+    velocity_limits,
+)
+
+__all__ = [
+    "COL_D",
+    "COL_S",
+    "COL_SDOT",
+    "COL_T",
+    "Plan",
+    "PlanConfig",
+    "PlanError",
+    "PlanGenerator",
+    "PlanPoint",
+    "PushResult",
+    "ROW_SIZE",
+    "SL_BASE",
+    "SL_P_EE_A",
+    "SL_P_EE_W",
+    "SL_QDOT_ARM",
+    "SL_Q_ARM",
+    "SL_QUAT_EE_A",
+    "SL_QUAT_EE_W",
+    "SL_TWIST_EE_W",
+    "SL_V_W",
+    "integrate_base_pose",
+]
+
+COL_S = 0
+COL_T = 1
+SL_P_EE_W = slice(2, 5)
+SL_QUAT_EE_W = slice(5, 9)
+SL_BASE = slice(9, 12)
+COL_THETA = 11
+COL_D = 12
+SL_Q_ARM = slice(13, 20)
+SL_P_EE_A = slice(20, 23)
+SL_QUAT_EE_A = slice(23, 27)
+SL_V_W = slice(27, 29)
+SL_QDOT_ARM = slice(29, 36)
+COL_SDOT = 36
+SL_TWIST_EE_W = slice(37, 43)
+ROW_SIZE = 43
+# Columns interpolated by plain lerp (everything up to the velocity block), and the velocity block.
+_N_POS = 27
+_SL_VEL = slice(27, ROW_SIZE)
+
+
+class PlanError(ValueError):
+    """A plan operation got rows it cannot accept (shape, ordering, gap); the message says which."""
+
+
+class PlanPoint:
+    """A plan evaluated at one s: a read-only view of one (interpolated) row.
+
+    Attributes are array views into ``row``; see the module docstring for units.
+    """
+
+    __slots__ = ("row", "segment")
+
+    def __init__(self, row: np.ndarray, segment: int) -> None:
+        self.row = row
+        self.segment = segment
+
+    @property
+    def s(self) -> float:
+        """Path parameter [m]."""
+        return float(self.row[COL_S])
+
+    @property
+    def t(self) -> float:
+        """Nominal time [s]."""
+        return float(self.row[COL_T])
+
+    @property
+    def p_ee_in_world(self) -> np.ndarray:
+        """EE reference position in the world [m]."""
+        return self.row[SL_P_EE_W]
+
+    @property
+    def quat_ee_in_world(self) -> np.ndarray:
+        """EE reference orientation in the world, (x, y, z, w)."""
+        return self.row[SL_QUAT_EE_W]
+
+    @property
+    def base_pose(self) -> np.ndarray:
+        """Ideal base pose (x [m], y [m], theta [rad])."""
+        return self.row[SL_BASE]
+
+    @property
+    def d(self) -> float:
+        """Ideal signed travelled distance [m]."""
+        return float(self.row[COL_D])
+
+    @property
+    def q_arm(self) -> np.ndarray:
+        """Ideal arm joints [rad]."""
+        return self.row[SL_Q_ARM]
+
+    @property
+    def p_ee_in_arm_base(self) -> np.ndarray:
+        """Ideal EE position in the arm base frame [m]."""
+        return self.row[SL_P_EE_A]
+
+    @property
+    def quat_ee_in_arm_base(self) -> np.ndarray:
+        """Ideal EE orientation in the arm base frame, (x, y, z, w)."""
+        return self.row[SL_QUAT_EE_A]
+
+    @property
+    def base_velocity(self) -> np.ndarray:
+        """Nominal (v [m/s], omega [rad/s]) over the segment."""
+        return self.row[SL_V_W]
+
+    @property
+    def qdot_arm(self) -> np.ndarray:
+        """Nominal arm joint rates over the segment [rad/s]."""
+        return self.row[SL_QDOT_ARM]
+
+    @property
+    def sdot(self) -> float:
+        """Nominal ds/dt over the segment [m/s]."""
+        return float(self.row[COL_SDOT])
+
+    @property
+    def twist_ee_in_world(self) -> np.ndarray:
+        """Nominal EE twist over the segment, world-aligned [m/s, rad/s]."""
+        return self.row[SL_TWIST_EE_W]
+
+    def pose_ee_in_world(self) -> pin.SE3:
+        """EE reference pose in the world as a ``pinocchio.SE3`` (allocates; not for hot paths)."""
+        quat = pin.Quaternion(*(float(v) for v in self.quat_ee_in_world[[3, 0, 1, 2]]))
+        return pin.SE3(quat.matrix(), self.p_ee_in_world.copy())
+
+
+class Plan:
+    """Growing table of plan samples, strictly increasing in s; O(1) amortised append.
+
+    Args:
+        capacity: Initial number of rows allocated (grows by doubling).
+    """
+
+    def __init__(self, capacity: int = 1024) -> None:
+        capacity = max(int(capacity), 2)
+        self._rows = np.empty((capacity, ROW_SIZE))
+        self._s = np.empty(capacity)  # contiguous copies for binary search
+        self._t = np.empty(capacity)
+        self._n = 0
+        self._out = np.empty(ROW_SIZE)
+
+    # ----------------------------------------------------------------- storage
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def rows(self) -> np.ndarray:
+        """(n, ROW_SIZE) view of the stored samples (do not modify)."""
+        return self._rows[: self._n]
+
+    @property
+    def s(self) -> np.ndarray:
+        """(n,) path parameters of the samples [m] (view)."""
+        return self._s[: self._n]
+
+    @property
+    def t(self) -> np.ndarray:
+        """(n,) nominal times of the samples [s] (view)."""
+        return self._t[: self._n]
+
+    @property
+    def s_end(self) -> float:
+        """Path parameter of the last sample [m] (0 for an empty plan)."""
+        return float(self._s[self._n - 1]) if self._n else 0.0
+
+    @property
+    def t_end(self) -> float:
+        """Nominal time of the last sample [s] (0 for an empty plan)."""
+        return float(self._t[self._n - 1]) if self._n else 0.0
+
+    def _reserve(self, n_total: int) -> None:
+        cap = self._rows.shape[0]
+        if n_total <= cap:
+            return
+        new_cap = max(n_total, 2 * cap)
+        rows = np.empty((new_cap, ROW_SIZE))
+        rows[: self._n] = self._rows[: self._n]
+        s = np.empty(new_cap)
+        s[: self._n] = self._s[: self._n]
+        t = np.empty(new_cap)
+        t[: self._n] = self._t[: self._n]
+        self._rows, self._s, self._t = rows, s, t
+
+    def append_row(self, row: np.ndarray) -> None:
+        """Append one sample (no copy of the plan unless capacity is exceeded).
+
+        Raises:
+            PlanError: wrong size, non-finite, or s not beyond the current end.
+        """
+        if row.shape != (ROW_SIZE,):
+            raise PlanError(f"a plan row has {ROW_SIZE} values, got shape {row.shape}")
+        s = float(row[COL_S])
+        if self._n and not s > self._s[self._n - 1]:
+            raise PlanError(f"s must increase: {s} after {self._s[self._n - 1]}")
+        if not math.isfinite(s):
+            raise PlanError("non-finite s")
+        self._reserve(self._n + 1)
+        n = self._n
+        self._rows[n] = row
+        self._s[n] = s
+        self._t[n] = row[COL_T]
+        self._n = n + 1
+
+    def append_rows(self, rows: np.ndarray, start_index: int | None = None) -> int:
+        """Append a block of samples, e.g. a chunk received from the plan topic.
+
+        Args:
+            rows: (k, ROW_SIZE) or flat (k * ROW_SIZE,) samples in order.
+            start_index: Plan index of ``rows[0]`` when known (chunks carry it). Rows the plan
+                already holds are skipped, so re-sent chunks are harmless; a gap raises.
+
+        Returns:
+            Number of rows actually appended.
+
+        Raises:
+            PlanError: bad shape, non-finite values, s not strictly increasing, or a gap.
+        """
+        block = np.asarray(rows, dtype=float)
+        if block.ndim == 1:
+            if block.size % ROW_SIZE:
+                raise PlanError(f"flat plan data of {block.size} values is not a multiple of {ROW_SIZE}")
+            block = block.reshape(-1, ROW_SIZE)
+        if block.ndim != 2 or block.shape[1] != ROW_SIZE:
+            raise PlanError(f"plan rows must have {ROW_SIZE} columns, got shape {block.shape}")
+        if start_index is not None:
+            if start_index > self._n:
+                raise PlanError(f"gap in plan: chunk starts at {start_index}, plan has {self._n} rows")
+            block = block[self._n - start_index :]
+        if block.shape[0] == 0:
+            return 0
+        if not np.all(np.isfinite(block)):
+            raise PlanError("plan rows contain non-finite values")
+        s = block[:, COL_S]
+        if np.any(np.diff(s) <= 0.0) or (self._n and not s[0] > self._s[self._n - 1]):
+            raise PlanError("s must be strictly increasing across the appended rows")
+        k = block.shape[0]
+        self._reserve(self._n + k)
+        self._rows[self._n : self._n + k] = block
+        self._s[self._n : self._n + k] = s
+        self._t[self._n : self._n + k] = block[:, COL_T]
+        self._n += k
+        return k
+
+    def to_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Copy of samples ``[start, stop)`` as a (k, ROW_SIZE) array (``ravel()`` it to ship)."""
+        stop = self._n if stop is None else min(stop, self._n)
+        return self._rows[start:stop].copy()
+
+    # ------------------------------------------------------------ evaluation
+    def segment_at(self, s: float) -> tuple[int, float]:
+        """Segment ``i`` (samples i, i+1) containing s and the fraction along it, clamped to the plan.
+
+        Returns ``(n - 1, 0.0)`` past the end and ``(0, 0.0)`` before the start. O(log n).
+
+        Raises:
+            PlanError: empty plan.
+        """
+        n = self._n
+        if n == 0:
+            raise PlanError("empty plan")
+        if n == 1 or s <= self._s[0]:
+            return 0, 0.0
+        if s >= self._s[n - 1]:
+            return n - 1, 0.0
+        i = int(np.searchsorted(self._s[:n], s, side="right")) - 1
+        s0 = self._s[i]
+        return i, (s - s0) / (self._s[i + 1] - s0)
+
+    def _interpolate(self, i: int, alpha: float, out: np.ndarray) -> np.ndarray:
+        rows = self._rows
+        if i >= self._n - 1 or alpha <= 0.0:
+            out[:] = rows[i]
+            if i < self._n - 1 or self._n == 1:
+                # at a sample that starts a segment: the segment's velocities
+                out[_SL_VEL] = rows[min(i + 1, self._n - 1), _SL_VEL]
+            return out
+        r0 = rows[i]
+        r1 = rows[i + 1]
+        np.subtract(r1[:_N_POS], r0[:_N_POS], out=out[:_N_POS])
+        out[:_N_POS] *= alpha
+        out[:_N_POS] += r0[:_N_POS]
+        for sl in (SL_QUAT_EE_W, SL_QUAT_EE_A):
+            q0 = r0[sl]
+            q1 = r1[sl]
+            if float(q0 @ q1) < 0.9995:  # a large rotation within one segment: true slerp
+                out[sl] = quat_slerp(q0, q1, alpha)
+            else:  # normalised lerp: equal to slerp to ~1e-10 at these angles, exact at samples
+                quat = out[sl]
+                quat /= math.sqrt(float(quat @ quat))
+        out[_SL_VEL] = r1[_SL_VEL]
+        return out
+
+    def at(self, s: float, out: np.ndarray | None = None) -> PlanPoint:
+        """The plan at path parameter s [m] (clamped to [s_0, s_end]).
+
+        Velocity fields are those of the segment containing s (at the end: the last segment's,
+        which the caller scales by its own ds/dt; see :class:`PlanPoint`).
+
+        Args:
+            s: Path parameter [m].
+            out: Optional (ROW_SIZE,) buffer to write into (the hot path reuses one).
+        """
+        i, alpha = self.segment_at(s)
+        buf = np.empty(ROW_SIZE) if out is None else out
+        return PlanPoint(self._interpolate(i, alpha, buf), i)
+
+    def at_time(self, t: float, out: np.ndarray | None = None) -> PlanPoint:
+        """The plan at nominal time t [s] (the traditional, time-indexed reference).
+
+        While the operator paused (no samples for a while), the reference holds at the last
+        sample: a segment is traversed only during its final ``(s_{i+1} - s_i) / sdot_{i+1}``
+        seconds.
+        """
+        n = self._n
+        if n == 0:
+            raise PlanError("empty plan")
+        buf = np.empty(ROW_SIZE) if out is None else out
+        if n == 1 or t <= self._t[0]:
+            return PlanPoint(self._interpolate(0, 0.0, buf), 0)
+        if t >= self._t[n - 1]:
+            self._interpolate(n - 1, 0.0, buf)
+            if t > self._t[n - 1] + 1e-6:  # the time-indexed reference stands still after the end
+                buf[_SL_VEL] = 0.0
+            return PlanPoint(buf, n - 1)
+        i = int(np.searchsorted(self._t[:n], t, side="right")) - 1
+        ds = self._s[i + 1] - self._s[i]
+        sdot = self._rows[i + 1, COL_SDOT]
+        duration = ds / sdot if sdot > 0.0 else self._t[i + 1] - self._t[i]
+        alpha = 1.0 - (self._t[i + 1] - t) / duration
+        if alpha < -1e-6:  # operator pause: hold at sample i, no feed-forward (tolerance: rounding of t)
+            self._interpolate(i, 0.0, buf)
+            buf[_SL_VEL] = 0.0
+            return PlanPoint(buf, i)
+        return PlanPoint(self._interpolate(i, min(max(alpha, 0.0), 1.0), buf), i)
+
+
+class PushResult(NamedTuple):
+    """What :meth:`PlanGenerator.push` did.
+
+    Attributes:
+        accepted: The twist was used (False: refused for backlog or invalid input).
+        appended: A sample was appended (False for a zero twist, where s does not advance).
+        backlog_s: Plan end minus the robot's progress s* after the push [m].
+        reason: ``"ok"``, ``"idle"`` (zero twist), ``"backlog"`` or ``"invalid"``.
+        scale: Time-scaling applied to the twist so that the ideal robot stays within limits.
+    """
+
+    accepted: bool
+    appended: bool
+    backlog_s: float
+    reason: str
+    scale: float
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Configuration of :class:`PlanGenerator`.
+
+    Attributes:
+        characteristic_length_m: L in ``ds = sqrt(|dp|^2 + (L |dphi|)^2)`` [m].
+        max_lead_s: Largest allowed plan end minus robot progress s* [m of s]; beyond it new twists
+            are refused and the backlog is reported (B7).
+        gain_per_s: Closed-loop gain of the ideal controller on the EE reference [1/s].
+        min_ds_m: Increments of s below this are treated as a zero twist [m].
+        resolver: Redundancy resolution of the ideal whole-body controller (eq. 11/13).
+        nullspace_every: Recompute the null-space gradient every this many pushes (the
+            manipulability gradient is the costly part; it varies slowly).
+        capacity: Initial plan capacity [samples].
+    """
+
+    characteristic_length_m: float = 0.3
+    max_lead_s: float = 0.3
+    gain_per_s: float = 5.0
+    min_ds_m: float = 1e-7
+    resolver: ResolverConfig = field(
+        default_factory=lambda: ResolverConfig(method="dls", manipulability_gain=2.0, joint_limit_gain=0.2)
+    )
+    nullspace_every: int = 10
+    capacity: int = 4096
+
+    def __post_init__(self) -> None:
+        for name in ("characteristic_length_m", "max_lead_s", "gain_per_s", "min_ds_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if self.nullspace_every < 1:
+            raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
+        if self.capacity < 2:
+            raise ValueError(f"capacity must be >= 2, got {self.capacity}")
+
+
+def integrate_base_pose(base_pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
+    """Exact unicycle integration over dt at constant (v, omega) (the nonholonomic constraint holds).
+
+    Args:
+        base_pose: (x [m], y [m], theta [rad]).
+        v: Forward speed [m/s].
+        omega: Yaw rate [rad/s].
+        dt: Duration [s].
+
+    Returns:
+        New (3,) pose; theta is not wrapped.
+    """
+    x, y, theta = float(base_pose[0]), float(base_pose[1]), float(base_pose[2])
+    dtheta = omega * dt
+    if abs(dtheta) < 1e-9:
+        mid = theta + 0.5 * dtheta
+        dx, dy = v * dt * math.cos(mid), v * dt * math.sin(mid)
+    else:
+        radius = v / omega
+        dx = radius * (math.sin(theta + dtheta) - math.sin(theta))
+        dy = -radius * (math.cos(theta + dtheta) - math.cos(theta))
+    return np.array([x + dx, y + dy, theta + dtheta])
+
+
+class PlanGenerator:
+    """Streaming plan generation: EE twists in, plan samples out (eq. 13-14).
+
+    Each :meth:`push` integrates the EE reference by the twist, runs the whole-body kinematic
+    controller (eq. 11-12 with the manipulability null-space term) on the ideal model (no lag, no
+    slip, closed loop on the ideal state) and appends one sample. When the ideal robot would exceed
+    its velocity limits the twist is time-scaled (the reference advances less), so the plan is
+    always feasible for the ideal robot and its EE path is that robot's EE path.
+
+    Zero twists: s does not advance and no sample is appended; nominal time goes on (the next
+    sample's ``t`` includes the pause, and :meth:`Plan.at_time` holds during it).
+
+    Args:
+        model: Kinematic model (its slip factor is the controller's, not the truth's).
+        config: Generator configuration.
+        base_pose: Initial base pose (x [m], y [m], theta [rad]) in odom.
+        q_arm: Initial arm joints [rad].
+        t0: Initial nominal time [s].
+        d0: Initial signed travelled distance [m].
+    """
+
+    def __init__(
+        self,
+        model: WholeBodyModel,
+        config: PlanConfig | None = None,
+        base_pose: np.ndarray | None = None,
+        q_arm: np.ndarray | None = None,
+        t0: float = 0.0,
+        d0: float = 0.0,
+    ) -> None:
+        self.model = model
+        self.config = config if config is not None else PlanConfig()
+        self.plan = Plan(self.config.capacity)
+        self._resolver = RedundancyResolver(self.config.resolver)
+        self._limits = velocity_limits(model)
+        self._base = np.zeros(3) if base_pose is None else np.asarray(base_pose, dtype=float).copy()
+        self._q = (
+            np.asarray(model.params.arm_home, dtype=float).copy()
+            if q_arm is None
+            else np.asarray(q_arm, dtype=float).copy()
+        )
+        self._d = float(d0)
+        self._t = float(t0)
+        self._s = 0.0
+        self._progress = 0.0
+        self._refused = 0
+        self._pushes = 0
+        self._u0 = np.zeros(model.n_u)
+        self._row = np.empty(ROW_SIZE)
+        pose = model.ee_pose_in_world(self._base, self._q)
+        self._p_ref = pose.translation.copy()
+        self._rot_ref = pose.rotation.copy()
+        self._quat_ref = quat_from_matrix(self._rot_ref)
+        self._append(np.zeros(2), np.zeros(7), 0.0, np.zeros(6))
+
+    # ------------------------------------------------------------- reporting
+    @property
+    def backlog_s(self) -> float:
+        """Plan end minus the robot's reported progress [m of s] (B7)."""
+        return max(0.0, self._s - self._progress)
+
+    @property
+    def refused_count(self) -> int:
+        """Number of twists refused because of the backlog bound."""
+        return self._refused
+
+    @property
+    def holding(self) -> bool:
+        """True while new twists are refused (backlog at its bound)."""
+        return self.backlog_s >= self.config.max_lead_s
+
+    @property
+    def t(self) -> float:
+        """Nominal time [s]."""
+        return self._t
+
+    def set_progress(self, s_star: float) -> None:
+        """Tell the generator how far the robot is (s*) [m]; progress never decreases."""
+        if math.isfinite(s_star):
+            self._progress = max(self._progress, min(float(s_star), self._s))
+
+    # ------------------------------------------------------------------ core
+    def _append(self, v_w: np.ndarray, qdot: np.ndarray, sdot: float, twist: np.ndarray) -> None:
+        row = self._row
+        row[COL_S] = self._s
+        row[COL_T] = self._t
+        row[SL_P_EE_W] = self._p_ref
+        quat = self._quat_ref
+        if self.plan._n and float(quat @ self.plan._rows[self.plan._n - 1, SL_QUAT_EE_W]) < 0.0:
+            quat = -quat
+        self._quat_ref = quat
+        row[SL_QUAT_EE_W] = quat
+        row[SL_BASE] = self._base
+        row[COL_D] = self._d
+        row[SL_Q_ARM] = self._q
+        pose_a = self.model.ee_pose_in_arm_base(self._q)
+        quat_a = quat_from_matrix(pose_a.rotation)
+        if self.plan._n and float(quat_a @ self.plan._rows[self.plan._n - 1, SL_QUAT_EE_A]) < 0.0:
+            quat_a = -quat_a
+        row[SL_P_EE_A] = pose_a.translation
+        row[SL_QUAT_EE_A] = quat_a
+        row[SL_V_W] = v_w
+        row[SL_QDOT_ARM] = qdot
+        row[COL_SDOT] = sdot
+        row[SL_TWIST_EE_W] = twist
+        self.plan.append_row(row)
+
+    def push(self, twist_world: np.ndarray, dt: float) -> PushResult:
+        """Take one operator twist and extend the plan.
+
+        Args:
+            twist_world: (6,) desired EE twist ``[v; w]``, world-aligned [m/s, rad/s].
+            dt: Time since the previous push [s] (the twist is held over it).
+
+        Returns:
+            What happened (see :class:`PushResult`).
+        """
+        twist = np.asarray(twist_world, dtype=float)
+        if twist.shape != (6,) or not np.all(np.isfinite(twist)) or not (math.isfinite(dt) and dt > 0.0):
+            return PushResult(False, False, self.backlog_s, "invalid", 0.0)
+        self._t += dt
+        if self.holding:
+            self._refused += 1
+            return PushResult(False, False, self.backlog_s, "backlog", 0.0)
+        cfg = self.config
+        length = cfg.characteristic_length_m
+        ds_nominal = path_increment(twist[:3] * dt, twist[3:] * dt, length)
+        if ds_nominal < cfg.min_ds_m:
+            return PushResult(True, False, self.backlog_s, "idle", 1.0)
+        model = self.model
+        kin = model.kinematics(self._base, self._q)
+        pose = kin.pose_ee_in_world
+        error = np.empty(6)
+        error[:3] = self._p_ref - pose.translation
+        error[3:] = pin.log3(self._rot_ref @ pose.rotation.T)
+        if self._pushes % cfg.nullspace_every == 0:
+            self._u0 = nullspace_gradient(model, self._q, cfg.resolver)
+        self._pushes += 1
+        # One solve for feed-forward + feedback; the common saturation factor time-scales the
+        # reference (it advances by scale * twist), so the plan stays feasible for the ideal robot.
+        u = self._resolver.solve(kin.jacobian_m, twist + cfg.gain_per_s * error, self._u0)
+        u, scale = saturate_whole_body(model, u, self._limits)
+        scale = min(1.0, max(scale, 0.0))
+        applied = scale * twist
+        v, omega = (float(x) for x in model.J_u @ u[:2])
+        qdot = u[2:]
+        self._base = integrate_base_pose(self._base, v, omega, dt)
+        self._d += v * dt
+        q_new = self._q + qdot * dt
+        np.clip(q_new, model.arm_lower, model.arm_upper, out=q_new)
+        qdot = (q_new - self._q) / dt
+        self._q = q_new
+        # Reference: exact integration of the (scaled) world-aligned twist over dt.
+        self._p_ref = self._p_ref + applied[:3] * dt
+        self._rot_ref = pin.exp3(applied[3:] * dt) @ self._rot_ref
+        self._quat_ref = quat_from_matrix(self._rot_ref)
+        self._rot_ref = matrix_from_quat(self._quat_ref)  # stays orthonormal over long runs
+        ds = scale * ds_nominal
+        if ds < cfg.min_ds_m:
+            return PushResult(True, False, self.backlog_s, "idle", scale)
+        self._s += ds
+        self._append(np.array([v, omega]), qdot, ds / dt, applied)
+        return PushResult(True, True, self.backlog_s, "ok", scale)

@@ -1,0 +1,156 @@
+"""Controllers (mm_coordination.control): interface, safe state, limits, governor, the arm laws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_coordination.control import ControllerConfig, Measurement, PerceptiveController, dls_solve, make_controller
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.perceptive import Estimate
+from mm_coordination.plan import COL_D, COL_T, SL_BASE, SL_Q_ARM, Plan, PlanGenerator
+from mm_coordination.redundancy import RedundancyResolver, ResolverConfig, saturate_whole_body, velocity_limits
+
+
+@pytest.fixture(scope="module")
+def model() -> WholeBodyModel:
+    return WholeBodyModel()
+
+
+@pytest.fixture(scope="module")
+def plan(model: WholeBodyModel) -> Plan:
+    gen = PlanGenerator(model)
+    for k in range(300):
+        gen.push(np.array([0.0, 0.1 * min(k / 30.0, 1.0), 0.0, 0.0, 0.0, 0.05]), 0.01)
+        gen.set_progress(gen.plan.s_end)
+    return gen.plan
+
+
+def measurement_at(plan: Plan, i: int, t: float | None = None, offset: float = 0.0) -> Measurement:
+    row = plan.rows[i]
+    return Measurement(
+        float(row[COL_T]) if t is None else t,
+        row[SL_BASE] + offset,
+        np.array([0.05, 0.02]),
+        float(row[COL_D]) - offset,
+        row[SL_Q_ARM] + offset,
+    )
+
+
+def estimate(s: float, t: float | None) -> Estimate:
+    return Estimate(s, s, s, "tracking", 1.0, t, 0.0, 0.0)
+
+
+def test_dls_solve_matches_the_resolver(model: WholeBodyModel) -> None:
+    rng = np.random.default_rng(4)
+    cfg = ResolverConfig(method="dls", damping_max=0.05, singular_threshold=0.02)
+    resolver = RedundancyResolver(cfg)
+    home = np.array(model.params.arm_home)
+    configs = [home + rng.normal(scale=0.3, size=7) for _ in range(20)]
+    configs.append(np.array([0.0, 0.0, 0.0, 1e-3, 0.0, 0.3, 0.0]))  # nearly stretched: damped
+    damped = 0
+    for q in configs:
+        jac = model.jacobian_arm_world(np.zeros(3), q)
+        twist, u0 = rng.normal(size=6), rng.normal(size=7)
+        expected = resolver.solve(jac, twist, u0)
+        damped += resolver.last_damping() > 0.0
+        np.testing.assert_allclose(dls_solve(cfg, jac, twist, u0), expected, rtol=1e-7, atol=1e-9)
+    assert damped >= 1  # the damped branch was exercised
+
+
+def test_saturation_matches_saturate_whole_body(model: WholeBodyModel) -> None:
+    ctrl = make_controller("perceptive", model)
+    rng = np.random.default_rng(5)
+    for scale in (0.1, 1.0, 10.0, 100.0):
+        u = rng.normal(scale=scale, size=9)
+        ours, f_ours = ctrl._saturate(u)
+        ref, f_ref = saturate_whole_body(model, u, velocity_limits(model))
+        np.testing.assert_allclose(ours, ref, atol=1e-12)
+        assert f_ours == pytest.approx(f_ref)
+
+
+@pytest.mark.parametrize("method", ["traditional", "perceptive", "perceptive_paper"])
+def test_safe_state_on_stale_or_missing_inputs(model: WholeBodyModel, plan: Plan, method: str) -> None:
+    ctrl = make_controller(method, model)
+    t = float(plan.rows[100, COL_T])
+    ok = ctrl.step(plan, measurement_at(plan, 100), estimate(float(plan.s[100]), t), t, 0.01)
+    assert not ok.safe_stop
+    stale = ctrl.step(plan, measurement_at(plan, 100, t=t - 1.0), estimate(float(plan.s[100]), t), t, 0.01)
+    missing = ctrl.step(plan, None, estimate(float(plan.s[100]), t), t, 0.01)
+    empty = ctrl.step(Plan(), measurement_at(plan, 100), estimate(0.0, t), t, 0.01)
+    bad_dt = ctrl.step(plan, measurement_at(plan, 100), estimate(float(plan.s[100]), t), t, float("nan"))
+    for cmd in (stale, missing, empty, bad_dt):
+        assert cmd.safe_stop and cmd.v == 0.0 and cmd.omega == 0.0
+        assert not np.any(cmd.u_wheels) and not np.any(cmd.qdot_arm)
+    assert stale.status == "stale_measurement" and empty.status == "no_plan" and bad_dt.status == "invalid_dt"
+    if method != "traditional":
+        no_est = ctrl.step(plan, measurement_at(plan, 100), None, t, 0.01)
+        old_est = ctrl.step(plan, measurement_at(plan, 100), estimate(float(plan.s[100]), t - 1.0), t, 0.01)
+        assert no_est.safe_stop and no_est.status == "no_estimate" and old_est.safe_stop
+
+
+@pytest.mark.parametrize("method", ["traditional", "perceptive", "perceptive_paper"])
+def test_commands_finite_limited_and_acceleration_limited(model: WholeBodyModel, plan: Plan, method: str) -> None:
+    ctrl = make_controller(method, model, ControllerConfig(gain_ee_per_s=50.0))
+    params = model.params
+    limits = velocity_limits(model)
+    previous = np.zeros(9)
+    dt = 0.01
+    for i in range(50, 120):
+        t = float(plan.rows[i, COL_T])
+        cmd = ctrl.step(plan, measurement_at(plan, i, offset=0.05), estimate(float(plan.s[i]), t), t, dt)
+        u = np.concatenate((cmd.u_wheels, cmd.qdot_arm))
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= limits + 1e-12)
+        assert abs(cmd.v) <= params.base_max_linear_mps + 1e-12 and abs(cmd.omega) <= params.base_max_angular_radps + 1e-12
+        np.testing.assert_allclose(model.J_u @ cmd.u_wheels, [cmd.v, cmd.omega], atol=1e-12)
+        dvw = model.J_u @ (u[:2] - previous[:2])
+        assert abs(dvw[0]) <= params.base_max_linear_accel_mps2 * dt + 1e-12
+        assert abs(dvw[1]) <= params.base_max_angular_accel_radps2 * dt + 1e-12
+        assert np.abs(u[2:] - previous[2:]).max() <= params.arm_max_joint_accel_radps2 * dt + 1e-12
+        previous = u
+    assert cmd.accel_limited or cmd.saturated  # with a 0.05 offset and gain 50, a limit is active
+
+
+def test_compensated_arm_cancels_measured_base_motion(model: WholeBodyModel, plan: Plan) -> None:
+    """J_b J_adm (v, w)_meas + J_a qdot = desired EE twist: the arm absorbs the base's real motion."""
+    cfg = ControllerConfig(acceleration_limits=False, gain_arm_nullspace_per_s=0.0)
+    ctrl = PerceptiveController(model, cfg, compensate=True)
+    i = 150
+    t = float(plan.rows[i, COL_T])
+    meas = measurement_at(plan, i, offset=0.01)
+    s = float(plan.s[i])
+    cmd = ctrl.step(plan, meas, estimate(s, t), t, 0.01)
+    point = plan.at(cmd.s_ref)
+    scale = (min(ctrl.s_ref, plan.s_end) - s) / 0.01 / point.sdot
+    pose = model.ee_pose_in_world(meas.base_pose, meas.q_arm)
+    import pinocchio as pin
+
+    rot_d = point.pose_ee_in_world().rotation
+    error = np.concatenate((point.p_ee_in_world - pose.translation, pin.log3(rot_d @ pose.rotation.T)))
+    desired = point.twist_ee_in_world * scale + cfg.gain_ee_per_s * error
+    achieved = model.jacobian_base_adm(meas.base_pose, meas.q_arm) @ meas.base_velocity + model.jacobian_arm_world(meas.base_pose, meas.q_arm) @ cmd.qdot_arm
+    np.testing.assert_allclose(achieved, desired, atol=1e-9)
+
+
+def test_governor_holds_within_lead_and_resumes(model: WholeBodyModel, plan: Plan) -> None:
+    cfg = ControllerConfig(lead_max_s=0.03, lead_ramp_s=0.01)
+    ctrl = make_controller("perceptive", model, cfg)
+    s_star = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    refs = []
+    for k in range(200):  # s* frozen (a subsystem is blocked)
+        cmd = ctrl.step(plan, measurement_at(plan, 50, t=t + 0.01 * k), estimate(s_star, t + 0.01 * k), t + 0.01 * k, 0.01)
+        refs.append(cmd.s_ref)
+    assert max(refs) <= s_star + cfg.lead_max_s + 1e-12
+    assert refs[-1] - refs[-50] < 1e-6 and cmd.status == "governed"  # stopped (< 1 um in 0.5 s)
+    cmd = ctrl.step(plan, measurement_at(plan, 50, t=t + 2.0), estimate(s_star + 0.02, t + 2.0), t + 2.0, 0.01)
+    assert cmd.s_ref > refs[-1]  # released: moves on by itself
+
+
+def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
+    with pytest.raises(ValueError, match="unknown control method"):
+        make_controller("teleport", model)
+    with pytest.raises(ValueError, match="lead_ramp_s"):
+        ControllerConfig(lead_max_s=0.01, lead_ramp_s=0.02)
+    with pytest.raises(ValueError, match="gain_ee_per_s"):
+        ControllerConfig(gain_ee_per_s=0.0)
