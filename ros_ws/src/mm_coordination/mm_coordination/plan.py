@@ -542,6 +542,11 @@ class PlanGenerator:
         """Nominal time [s]."""
         return self._t
 
+    @property
+    def reference_rotation(self) -> np.ndarray:
+        """(3, 3) current EE reference orientation in the world (tool-frame twists rotate by it)."""
+        return self._rot_ref.copy()
+
     def set_progress(self, s_star: float) -> None:
         """Tell the generator how far the robot is (s*) [m]; progress never decreases."""
         if math.isfinite(s_star):
