@@ -208,7 +208,7 @@ class Graph:
 
             self._context = rclpy.Context()
             rclpy.init(args=[], context=self._context, signal_handler_options=SignalHandlerOptions.NO)
-            self._observer = rclpy.create_node(f"mm_graph_observer_{os.getpid()}", context=self._context,
+            self._observer = rclpy.create_node(f"mm_graph_observer_{os.getpid()}_{id(self):x}", context=self._context,
                                                start_parameter_services=False)
         return self._observer
 
