@@ -229,3 +229,17 @@ def test_jacobian_m_matches_pybullet_motion(model: WholeBodyModel, bullet) -> No
         predicted = model.jacobian_m(base, q_arm) @ u * dt
         assert np.linalg.norm(predicted) > 1e-4
         np.testing.assert_allclose(moved, predicted, atol=1e-6 + 1e-3 * np.linalg.norm(predicted))
+
+
+def test_manipulability_gradient_from_a_world_aligned_jacobian(model: WholeBodyModel) -> None:
+    """The gradient from the world-aligned Jacobian at any base pose equals the finite difference of w."""
+    for base, q_arm in random_configs(10, seed=9):
+        grad = model.manipulability_gradient_of_jacobian(model.jacobian_arm_world(base, q_arm))
+        fd = np.array(
+            [
+                (model.manipulability(q_arm + STEP * e) - model.manipulability(q_arm - STEP * e)) / (2 * STEP)
+                for e in np.eye(7)
+            ]
+        )
+        np.testing.assert_allclose(grad, fd, atol=1e-6)
+    assert not np.any(model.manipulability_gradient(np.zeros(7)))  # singular: zeros, not NaN

@@ -13,6 +13,7 @@ from mm_coordination.redundancy import (
     nullspace_gradient,
     saturate_common,
     saturate_whole_body,
+    sigma_min_exceeds,
     velocity_limits,
 )
 from mm_description import robot_params
@@ -199,3 +200,47 @@ def test_config_validation() -> None:
         resolver.solve(np.ones((6, 9)), np.zeros(6))
     with pytest.raises(ValueError, match="match"):
         resolver.solve(np.ones((6, 9)), np.zeros(5))
+
+
+def svd_dls(jac: np.ndarray, twist: np.ndarray, u0: np.ndarray, cfg: ResolverConfig) -> tuple[np.ndarray, float, float]:
+    """DLS with the exact null-space projector, written independently through numpy's SVD.
+
+    Returns ``(u, sigma_min, damping)``.
+    """
+    u_svd, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    sigma_min = float(sv.min())
+    ratio = sigma_min / cfg.singular_threshold
+    lam2 = cfg.damping_max**2 * (1.0 - ratio * ratio) if ratio < 1.0 else 0.0
+    u_task = vt.T @ ((sv / (sv * sv + lam2)) * (u_svd.T @ twist))
+    projector = np.eye(jac.shape[1]) - np.linalg.pinv(jac) @ jac
+    return u_task + projector @ u0, sigma_min, float(np.sqrt(lam2))
+
+
+def test_dls_matches_an_independent_svd_computation(model: WholeBodyModel) -> None:
+    """Undamped (Cholesky shortcut) and damped (eigen-decomposition) branches against the SVD."""
+    cfg = CONFIGS["dls"]
+    rng = np.random.default_rng(11)
+    home = np.array(robot_params().arm_home)
+    cases = [(model.jacobian_m(np.zeros(3), home + rng.uniform(-0.5, 0.5, 7)), 9) for _ in range(15)]
+    for eps in (0.3, 0.03, 0.01, 3e-3):  # toward the stretched arm: sigma_min crosses the threshold
+        cases.append((model.jacobian_arm_in_arm_base(np.array([0, eps, 0, eps, 0, eps, 0.0])), 7))
+    resolver = RedundancyResolver(cfg)
+    branches = set()
+    for jac, n in cases:
+        twist, u0 = rng.uniform(-0.2, 0.2, 6), rng.uniform(-0.1, 0.1, n)
+        expected, sigma_min, damping = svd_dls(jac, twist, u0, cfg)
+        np.testing.assert_allclose(resolver.solve(jac, twist, u0), expected, rtol=1e-7, atol=1e-9)
+        assert resolver.last_sigma_min() == pytest.approx(sigma_min, rel=1e-8)
+        assert resolver.last_damping() == pytest.approx(damping, abs=1e-12)
+        branches.add(damping > 0.0)
+    assert branches == {False, True}
+
+
+def test_sigma_min_threshold_test_agrees_with_eigenvalues() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        jac = rng.normal(size=(6, 7)) * rng.uniform(0.01, 1.0, size=(6, 1))
+        gram = jac @ jac.T
+        sigma_min = float(np.sqrt(np.linalg.eigvalsh(gram)[0]))
+        for threshold in (0.5 * sigma_min, 0.999 * sigma_min, 1.001 * sigma_min, 2.0 * sigma_min):
+            assert sigma_min_exceeds(gram, threshold) == (sigma_min > threshold)

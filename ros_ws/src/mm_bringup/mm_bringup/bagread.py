@@ -419,31 +419,24 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     arm_joints = tuple(robot_params().arm_joints)
 
     joint_msgs = _require(messages, JOINT_STATES_TOPIC, bag, "arm joint positions for the EE pose")
-    # The measured EE pose is what the robot sees (wheel odometry, as on the real robot); ground
-    # truth, when the stand-in recorded it, gives the true EE pose and the true base motion.
-    truth_msgs = messages.get(GROUND_TRUTH_TOPIC) or []
-    odom_msgs = messages.get(ODOM_TOPIC) or truth_msgs
-    if not odom_msgs:
+    if messages.get(GROUND_TRUTH_TOPIC):
+        odom_msgs = messages[GROUND_TRUTH_TOPIC]
+    else:
         odom_msgs = _require(messages, ODOM_TOPIC, bag, f"base pose; {GROUND_TRUTH_TOPIC} is missing too")
     plan_msgs = _require(messages, PLAN_TOPIC, bag, "the EE reference path")
 
     clock = _Clock(messages.get(CLOCK_TOPIC, []), joint_msgs)
     t, q_arm = _joint_states(joint_msgs, clock, arm_joints, bag)
-    base_measured = _base_pose(odom_msgs, clock, t)
+    base = _base_pose(odom_msgs, clock, t)
     fk = fk if fk is not None else _default_fk()
-    ee = np.array([fk(base_measured[k], q_arm[k]) for k in range(t.size)])
-    ee_true = None
-    base = base_measured
-    if truth_msgs:
-        base = _base_pose(truth_msgs, clock, t)
-        ee_true = np.array([fk(base[k], q_arm[k]) for k in range(t.size)])
+    ee = np.array([fk(base[k], q_arm[k]) for k in range(t.size)])
     ref_s, ref_t, ref_pose = _plan(plan_msgs, bag)
     perceptive = _perceptive(messages.get(PERCEPTIVE_REFERENCE_TOPIC, []), clock, t)
 
     info = read_run_info(bag)
     try:
         return RunLog(
-            t=t, ee_pose_measured=ee, ee_pose_true=ee_true, base_pose=base, q_arm=q_arm,
+            t=t, ee_pose_measured=ee, base_pose=base, q_arm=q_arm,
             ref_s=ref_s, ref_t=ref_t, ref_pose=ref_pose,
             ee_pose_desired=_desired_pose(messages.get(EE_DESIRED_TOPIC, []), clock, t),
             cmd_base=_commands_base(messages.get(CMD_VEL_TOPIC, []), clock, t),

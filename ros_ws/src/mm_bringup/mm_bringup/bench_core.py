@@ -10,6 +10,7 @@ Prints nothing itself; ``scripts/mm bench --json`` prints the dict :func:`run` r
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -94,8 +95,9 @@ def run(quick: bool = False) -> dict:
 
     Returns:
         ``cycle_us_median``, ``cycle_us_p99`` (1e3-sample plan), ``cycle_us_median_1e3``,
-        ``cycle_us_median_1e5``, ``cycle_us_median_1e6`` [us], ``plan_samples_per_s`` and
-        ``ratio_1e6_1e3``.
+        ``cycle_us_median_1e5``, ``cycle_us_median_1e6`` [us], ``plan_samples_per_s``,
+        ``ratio_1e6_1e3`` and ``load_1min`` (the machine's 1-minute load average at the end: the
+        figures are wall-clock times on a shared machine).
     """
     model = WholeBodyModel()
     n_gen = 1000 if quick else 3000
@@ -113,6 +115,7 @@ def run(quick: bool = False) -> dict:
             out["cycle_us_median"] = round(float(np.median(times)), 1)
             out["cycle_us_p99"] = round(float(np.percentile(times, 99)), 1)
     out["ratio_1e6_1e3"] = round(out["cycle_us_median_1e6"] / out["cycle_us_median_1e3"], 3)
+    out["load_1min"] = round(os.getloadavg()[0], 2)
     return out
 
 

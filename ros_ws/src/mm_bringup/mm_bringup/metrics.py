@@ -10,8 +10,6 @@ The path geometry is position-only: the reference path is the polyline through
 
 from __future__ import annotations
 
-import dataclasses
-
 import json
 import math
 from dataclasses import dataclass
@@ -411,16 +409,7 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
     hits = np.flatnonzero(done)
     completion = float(t[hits[0]] - t[0]) if hits.size else None
 
-    truth: dict[str, Any] = {"rms_contour_error_true_m": None, "max_contour_error_true_m": None,
-                             "rms_yaw_error_true_rad": None}
-    if log.ee_pose_true is not None and np.all(np.isfinite(log.ee_pose_true)):
-        true_errors = error_series(dataclasses.replace(log, ee_pose_measured=log.ee_pose_true))
-        truth = {"rms_contour_error_true_m": _rms(true_errors.contour_m),
-                 "max_contour_error_true_m": _max_abs(true_errors.contour_m),
-                 "rms_yaw_error_true_rad": _rms(true_errors.yaw_contour_rad)}
-
     return {
-        **truth,
         "scenario": log.scenario,
         "method": log.method,
         "duration_s": log.duration_s,

@@ -38,7 +38,6 @@ _FORMAT_VERSION = 1
 # "m" arrays one row per reference sample.
 _SAMPLE_ARRAYS: dict[str, int | None] = {
     "ee_pose_measured": 7,
-    "ee_pose_true": 7,
     "ee_pose_desired": 7,
     "base_pose": 3,
     "q_arm": 7,
@@ -49,7 +48,7 @@ _SAMPLE_ARRAYS: dict[str, int | None] = {
     "s_a": None,
 }
 _REFERENCE_ARRAYS: dict[str, int | None] = {"ref_s": None, "ref_t": None, "ref_pose": 7}
-_OPTIONAL = ("ee_pose_true", "ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a")
+_OPTIONAL = ("ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a")
 
 
 class RunLogError(ValueError):
@@ -99,8 +98,7 @@ class RunLog:
 
     Attributes:
         t: (N,) sample times [s], strictly increasing, on the run's clock (sim time).
-        ee_pose_measured: (N, 7) measured EE pose in odom [m, quaternion xyzw]: FK of the
-            measured arm joints on the wheel-odometry base pose, i.e. what the robot can see.
+        ee_pose_measured: (N, 7) measured EE pose in odom [m, quaternion xyzw].
         base_pose: (N, 3) true base pose (x [m], y [m], theta [rad]) in odom.
         q_arm: (N, 7) arm joint positions [rad], in ``robot_params().arm_joints`` order.
         ref_s: (M,) path parameter of the EE reference path (arc length incl. rotation) [m],
@@ -131,7 +129,6 @@ class RunLog:
     s_star: np.ndarray | None = None
     s_b: np.ndarray | None = None
     s_a: np.ndarray | None = None
-    ee_pose_true: np.ndarray | None = None  # (N, 7) FK on the ground-truth base pose (sim only)
     blocked_intervals: tuple[BlockedInterval, ...] = field(default_factory=tuple)
     scenario: str = ""
     method: str = ""

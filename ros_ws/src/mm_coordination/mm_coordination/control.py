@@ -30,17 +30,34 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import eigenpy  # ships with Pinocchio
 import numpy as np
 import pinocchio as pin
 
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import matrix_from_quat
 from mm_coordination.perceptive import Estimate
-from mm_coordination.plan import COL_SDOT, ROW_SIZE, SL_P_EE_W, SL_QUAT_EE_W, Plan, PlanPoint
+from mm_coordination.plan import (
+    COL_D,
+    COL_SDOT,
+    COL_THETA,
+    ROW_SIZE,
+    SL_P_EE_A,
+    SL_P_EE_W,
+    SL_Q_ARM,
+    SL_QDOT_ARM,
+    SL_QUAT_EE_A,
+    SL_QUAT_EE_W,
+    SL_TWIST_EE_W,
+    SL_V_W,
+    Plan,
+    PlanPoint,
+)
 from mm_coordination.redundancy import (
     RedundancyResolver,
     ResolverConfig,
     nullspace_gradient,
+    sigma_min_exceeds,
     velocity_limits,
 )
 
@@ -170,8 +187,10 @@ def dls_solve(config: ResolverConfig, jacobian: np.ndarray, twist: np.ndarray, u
 
     The rule of ``redundancy.RedundancyResolver`` with ``method="dls"`` (damping
     ``lambda^2 = damping_max^2 (1 - (sigma_min / singular_threshold)^2)`` below the threshold, exact
-    null-space projector), through one 6 x 6 solve instead of an eigen-decomposition when no
-    damping is needed. Checked against the resolver in the tests.
+    null-space projector). Away from singularities (the common case) it costs two 6 x 6 Cholesky
+    factorisations: one of ``J J^T - threshold^2 I`` (succeeds exactly when no damping applies)
+    and one solve with ``J J^T``; only the damped branch needs ``sigma_min`` itself (eigenvalues).
+    Checked against the resolver in the tests.
 
     Args:
         config: Supplies ``damping_max`` and ``singular_threshold``.
@@ -180,10 +199,14 @@ def dls_solve(config: ResolverConfig, jacobian: np.ndarray, twist: np.ndarray, u
         u0: (n,) secondary velocity projected into the null space.
     """
     gram = jacobian @ jacobian.T
+    threshold = config.singular_threshold
+    if sigma_min_exceeds(gram, threshold):
+        u = jacobian.T @ eigenpy.LLT(gram).solve(twist - jacobian @ u0)
+        u += u0
+        return u
     sigma2_min = float(np.linalg.eigvalsh(gram)[0])
     sigma_min = math.sqrt(max(sigma2_min, 0.0))
-    threshold = config.singular_threshold
-    if sigma_min >= threshold:
+    if sigma_min >= threshold:  # at the threshold to rounding: the undamped rule
         y = np.linalg.solve(gram, twist - jacobian @ u0)
         return jacobian.T @ y + u0
     ratio = sigma_min / threshold
@@ -220,8 +243,11 @@ class Controller:
         self._a_lin = params.base_max_linear_accel_mps2
         self._a_ang = params.base_max_angular_accel_radps2
         self._a_arm = params.arm_max_joint_accel_radps2
+        ju = model.J_u
+        self._ju = (float(ju[0, 0]), float(ju[0, 1]), float(ju[1, 0]), float(ju[1, 1]))
         self._buf = np.empty(ROW_SIZE)
         self._error = np.empty(6)
+        self._abs = np.empty(model.n_u)
         self.reset()
 
     def reset(self) -> None:
@@ -237,9 +263,10 @@ class Controller:
         return measurement is None or not (t_now - measurement.t <= self.config.measurement_timeout_s)
 
     def _pose_error(self, point: PlanPoint, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        row = point.row
         err = self._error
-        err[:3] = point.p_ee_in_world - position
-        err[3:] = pin.log3(matrix_from_quat(point.quat_ee_in_world) @ rotation.T)
+        np.subtract(row[SL_P_EE_W], position, out=err[:3])
+        err[3:] = pin.log3(matrix_from_quat(row[SL_QUAT_EE_W]) @ rotation.T)
         return err
 
     def _saturate(self, u: np.ndarray) -> tuple[np.ndarray, float]:
@@ -248,14 +275,18 @@ class Controller:
         Same rule as ``redundancy.saturate_whole_body`` (checked against it in the tests), with
         fewer temporaries for the control loop.
         """
-        peak = float(np.max(np.abs(u) * self._inv_limits))
+        mag = np.absolute(u, out=self._abs)
+        mag *= self._inv_limits
+        peak = float(mag.max())
         if not math.isfinite(peak):
             return np.zeros_like(u), 0.0
         factor = 1.0 / peak if peak > 1.0 else 1.0
-        ju = self.model.J_u
-        u_l, u_r = float(u[0]) * factor, float(u[1]) * factor
-        v = abs(ju[0, 0] * u_l + ju[0, 1] * u_r)
-        w = abs(ju[1, 0] * u_l + ju[1, 1] * u_r)
+        j00, j01, j10, j11 = self._ju
+        u_l, u_r = u[:2].tolist()
+        u_l *= factor
+        u_r *= factor
+        v = abs(j00 * u_l + j01 * u_r)
+        w = abs(j10 * u_l + j11 * u_r)
         extra = 1.0
         if v > self._v_cap:
             extra = self._v_cap / v
@@ -268,32 +299,33 @@ class Controller:
         u, factor = self._saturate(u)
         saturated = factor < 1.0
         limited = False
-        ju = self.model.J_u
+        j00, j01, j10, j11 = self._ju
         if self.config.acceleration_limits:
             du = u - self._u_prev
-            du_l, du_r = float(du[0]), float(du[1])
-            dv = abs(ju[0, 0] * du_l + ju[0, 1] * du_r)
-            dw = abs(ju[1, 0] * du_l + ju[1, 1] * du_r)
+            du_l, du_r = du[:2].tolist()
+            dv = abs(j00 * du_l + j01 * du_r)
+            dw = abs(j10 * du_l + j11 * du_r)
             k_base = 1.0
             if dv > self._a_lin * dt:
                 k_base = self._a_lin * dt / dv
             if dw > self._a_ang * dt:
                 k_base = min(k_base, self._a_ang * dt / dw)
-            peak = float(np.max(np.abs(du[2:])))
+            du_arm = du[2:]
+            peak = float(np.absolute(du_arm, out=self._abs[2:]).max())
             k_arm = min(1.0, self._a_arm * dt / peak) if peak > 0.0 else 1.0
             if k_base < 1.0 or k_arm < 1.0:
                 limited = True
                 du[:2] *= k_base
-                du[2:] *= k_arm
+                du_arm *= k_arm
                 u = self._u_prev + du
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             return self._zero("invalid_command", s_ref)
         self._u_prev = u
-        u_l, u_r = float(u[0]), float(u[1])
+        u_l, u_r = u[:2].tolist()
         row = point.row.copy()  # the plan's buffer is reused by the next step
         return Command(
-            ju[0, 0] * u_l + ju[0, 1] * u_r,
-            ju[1, 0] * u_l + ju[1, 1] * u_r,
+            j00 * u_l + j01 * u_r,
+            j10 * u_l + j11 * u_r,
             u[:2],  # u is fresh every step and never modified afterwards: views are safe
             u[2:],
             row[SL_P_EE_W],
@@ -375,6 +407,8 @@ class PerceptiveController(Controller):
         self._rot_mount = rot_mount
         self._p_mount = model.pose_arm_base_in_base.translation.copy()
         self._rot6 = np.zeros((6, 6))
+        ju_inv = model._J_u_inv
+        self._ju_inv = (float(ju_inv[0, 0]), float(ju_inv[0, 1]), float(ju_inv[1, 0]), float(ju_inv[1, 1]))
 
     def reset(self) -> None:
         super().reset()
@@ -392,8 +426,8 @@ class PerceptiveController(Controller):
             return dls_solve(cfg, jacobian, twist, u0)
         return self._resolver.solve(jacobian, twist, u0)
 
-    def _advance(self, plan: Plan, s_star: float, dt: float) -> tuple[float, float, str]:
-        """Move s_ref; returns (s_ref, s_ref_dot, status)."""
+    def _advance(self, plan: Plan, s_star: float, dt: float) -> tuple[float, float, str, int]:
+        """Move s_ref; returns (s_ref, s_ref_dot, status, plan segment of the previous s_ref)."""
         cfg = self.config
         s_ref = self._s_ref if self._s_ref is not None else s_star
         n = len(plan)
@@ -414,7 +448,7 @@ class PerceptiveController(Controller):
             status = "governed"
         else:
             status = "tracking"
-        return s_ref, sdot, status
+        return s_ref, sdot, status, i
 
     def step(self, plan: Plan, measurement: Measurement | None, estimate: Estimate | None, t_now: float, dt: float) -> Command:
         cfg = self.config
@@ -427,32 +461,37 @@ class PerceptiveController(Controller):
         if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
             return self._zero("no_estimate", self._s_ref or 0.0)
         assert measurement is not None
-        s_ref, sdot_ref, status = self._advance(plan, estimate.s_star, dt)
-        point = plan.at(s_ref, self._buf)
-        sdot_nom = point.sdot
+        s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
+        i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
+        point = PlanPoint(plan._interpolate(i, alpha, self._buf), i)
+        row = point.row
+        sdot_nom = float(row[COL_SDOT])
         scale = sdot_ref / sdot_nom if sdot_nom > 1e-12 else 0.0
         model = self.model
         u = np.empty(model.n_u)
         # base: eq. 16 on (d, theta)
         base_pose = measurement.base_pose
-        vw_ff = point.base_velocity
+        v_ff, omega_ff = row[SL_V_W].tolist()
         k_b = cfg.gain_base_per_s
-        v = float(vw_ff[0]) * scale + k_b * (point.d - measurement.d)
-        omega = float(vw_ff[1]) * scale + k_b * _wrap(float(point.base_pose[2]) - float(base_pose[2]))
-        ju_inv = model._J_u_inv
-        u[0] = ju_inv[0, 0] * v + ju_inv[0, 1] * omega
-        u[1] = ju_inv[1, 0] * v + ju_inv[1, 1] * omega
-        # arm
+        v = v_ff * scale + k_b * (float(row[COL_D]) - measurement.d)
+        omega = omega_ff * scale + k_b * _wrap(float(row[COL_THETA]) - float(base_pose[2]))
+        ju_inv = self._ju_inv
+        u[0] = ju_inv[0] * v + ju_inv[1] * omega
+        u[1] = ju_inv[2] * v + ju_inv[3] * omega
+        # arm: one FK + Jacobian pass; columns (v, omega) of J_b J_adm and the arm columns
         q = measurement.q_arm
-        kin = model.kinematics(base_pose, q)
-        pose = kin.pose_ee_in_world
-        u0 = cfg.gain_arm_nullspace_per_s * (point.q_arm - q)
+        jac, pose = model._jacobian_and_pose(base_pose, q)
+        jac_arm = jac[:, model._arm_idx_v]
+        u0 = row[SL_Q_ARM] - q
+        u0 *= cfg.gain_arm_nullspace_per_s
         k_a = cfg.gain_ee_per_s
         if self.compensate:
-            twist = point.twist_ee_in_world * scale
-            twist += k_a * self._pose_error(point, pose.translation, pose.rotation)
-            twist -= kin.jacobian_base_adm @ measurement.base_velocity
-            u[2:] = self._solve_arm(kin.jacobian_arm_world, twist, u0)
+            twist = row[SL_TWIST_EE_W] * scale
+            err = self._pose_error(point, pose.translation, pose.rotation)
+            err *= k_a
+            twist += err
+            twist -= jac[:, 0:3:2] @ measurement.base_velocity
+            u[2:] = self._solve_arm(jac_arm, twist, u0)
         else:
             theta = float(base_pose[2])
             c, s = math.cos(theta), math.sin(theta)
@@ -467,11 +506,11 @@ class PerceptiveController(Controller):
             rot6 = self._rot6
             rot6[:3, :3] = rot_t
             rot6[3:, 3:] = rot_t
-            jac_a = rot6 @ kin.jacobian_arm_world
+            jac_a = rot6 @ jac_arm
             err = self._error
-            err[:3] = point.p_ee_in_arm_base - position_a
-            err[3:] = pin.log3(matrix_from_quat(point.quat_ee_in_arm_base) @ rotation_a.T)
-            twist = jac_a @ (point.qdot_arm * scale) + k_a * err
+            err[:3] = row[SL_P_EE_A] - position_a
+            err[3:] = pin.log3(matrix_from_quat(row[SL_QUAT_EE_A]) @ rotation_a.T)
+            twist = jac_a @ (row[SL_QDOT_ARM] * scale) + k_a * err
             u[2:] = self._solve_arm(jac_a, twist, u0)
         return self._finish(u, point, s_ref, status, dt)
 

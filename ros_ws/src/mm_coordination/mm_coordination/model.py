@@ -17,8 +17,10 @@ Twists are ``[v_x, v_y, v_z, w_x, w_y, w_z]`` of the EE frame origin in world-al
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import eigenpy  # ships with Pinocchio (its Python bindings' Eigen layer)
 import numpy as np
 import pinocchio as pin
 
@@ -33,6 +35,11 @@ __all__ = [
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LLT_OK = eigenpy.ComputationInfo.Success
+_ZERO_BASE = np.zeros(3)
+# Component rotations for a cross product over rows: (a x b)_k = a_{k+1} b_{k+2} - a_{k+2} b_{k+1}.
+_ROLL1 = np.array([1, 2, 0])
+_ROLL2 = np.array([2, 0, 1])
 
 
 def pose_error(desired: pin.SE3, actual: pin.SE3) -> np.ndarray:
@@ -55,13 +62,6 @@ def pose_error(desired: pin.SE3, actual: pin.SE3) -> np.ndarray:
 def yaw_of(rotation: np.ndarray) -> float:
     """Yaw (rotation about world z, Z-Y-X convention) of a 3 x 3 rotation matrix [rad]."""
     return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Broadcasting cross product over the last axis (much faster than np.cross for small arrays)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def _as_slice(indices: list[int]) -> slice | np.ndarray:
@@ -166,8 +166,6 @@ class WholeBodyModel:
         self._q = pin.neutral(self.model)
         self._q_arm_only = pin.neutral(self.model)
         self._J_m = np.zeros((6, 9))
-        n_arm = len(arm_ids)
-        self._upper_mask = (np.arange(n_arm)[None, :] >= np.arange(n_arm)[:, None])[:, :, None]  # j >= i
         lower = np.array(self.params.arm_limits.lower)
         upper = np.array(self.params.arm_limits.upper)
         self.arm_lower = lower
@@ -270,23 +268,55 @@ class WholeBodyModel:
     def manipulability_gradient(self, q_arm: np.ndarray) -> np.ndarray:
         """(7,) gradient of :meth:`manipulability` w.r.t. the arm joints [1/rad].
 
-        Analytic: for the geometric Jacobian of a revolute chain, the derivative of column ``j``
-        w.r.t. ``q_i`` is ``[z_i x J_v,j ; z_i x z_j]`` for ``i <= j`` and ``[z_j x J_v,i ; 0]``
-        for ``i > j``; then ``dw/dq_i = w tr(M^-1 dJ_i J^T)`` with ``M = J J^T``. Returns zeros at a
-        singular configuration (``w`` below 1e-12), where the gradient is undefined.
+        Analytic, O(n) in the number of joints: see :meth:`manipulability_gradient_of_jacobian`.
+        Returns zeros at a singular configuration (``w`` below 1e-12), where the gradient is
+        undefined.
         """
-        jac = self.jacobian_arm_in_arm_base(q_arm)
-        m = jac @ jac.T
-        det = np.linalg.det(m)
-        if not det > 1e-24:
-            return np.zeros(7)
-        w = np.sqrt(det)
-        jv = jac[:3].T  # (7, 3) linear columns
-        z = jac[3:].T  # (7, 3) joint axes
-        m_inv_j = np.linalg.solve(m, jac)  # M^-1 J, (6, 7); tr(M^-1 dJ_i J^T) = sum(dJ_i * M^-1 J)
-        # [i, j, :] = d(column j)/dq_i, all pairs at once
-        upper = self._upper_mask
-        d_lin = np.where(upper, _cross(z[:, None, :], jv[None, :, :]), _cross(z[None, :, :], jv[:, None, :]))
-        d_ang = np.where(upper, _cross(z[:, None, :], z[None, :, :]), 0.0)
-        grad = np.einsum("ijk,kj->i", d_lin, m_inv_j[:3]) + np.einsum("ijk,kj->i", d_ang, m_inv_j[3:])
-        return w * grad
+        jac, _ = self._jacobian_and_pose(_ZERO_BASE, q_arm)
+        return self.manipulability_gradient_of_jacobian(jac[:, self._arm_idx_v])
+
+    @staticmethod
+    def manipulability_gradient_of_jacobian(jacobian_arm: np.ndarray) -> np.ndarray:
+        """(n,) manipulability gradient [1/rad] from the arm's geometric Jacobian at that configuration.
+
+        ``w = sqrt(det(M))`` with ``M = J J^T`` is invariant to a rotation of the axes of J, so any
+        frame works (world-aligned at any base pose, or the arm base frame). For a serial revolute
+        chain, the derivative of column ``j`` w.r.t. ``q_i`` is ``[z_i x v_j ; z_i x z_j]`` for
+        ``i <= j`` and ``[z_j x v_i ; 0]`` for ``i > j`` (``v``: linear columns, ``z``: axes), and
+        ``dw/dq_i = w tr(M^-1 dJ_i J^T) = w sum_j dJ_i[:, j] . A[:, j]`` with ``A = M^-1 J``. By the
+        scalar triple product both sums collapse to running sums over j:
+
+            dw/dq_i = w (z_i . sum_{j >= i} (v_j x a_j + z_j x b_j) + v_i . sum_{j < i} a_j x z_j)
+
+        with ``A = [a; b]``. ``w`` and ``A`` come from one Cholesky factorisation of ``M``.
+
+        Args:
+            jacobian_arm: (6, n) arm Jacobian ``[linear; angular]`` of the EE origin, columns in
+                chain order [m/rad; 1].
+
+        Returns:
+            (n,) gradient; zeros when ``w < 1e-12`` (singular, gradient undefined).
+        """
+        jac = jacobian_arm
+        llt = eigenpy.LLT(jac @ jac.T)
+        if llt.info() != _LLT_OK:
+            return np.zeros(jac.shape[1])
+        w = math.prod(llt.matrixL().diagonal().tolist())  # sqrt(det M) = prod diag(L)
+        if not w > 1e-12:
+            return np.zeros(jac.shape[1])
+        a = llt.solve(jac)  # M^-1 J, (6, n)
+        n = jac.shape[1]
+        # Rows are x, y, z components; columns are joints. One stacked cross product, three blocks:
+        # [v x a | z x b | a x z].
+        left = np.concatenate((jac[:3], jac[3:], a[:3]), axis=1)
+        right = np.concatenate((a[:3], a[3:], jac[3:]), axis=1)
+        crossed = left[_ROLL1] * right[_ROLL2] - left[_ROLL2] * right[_ROLL1]
+        upper = crossed[:, :n] + crossed[:, n : 2 * n]
+        lower = crossed[:, 2 * n :]
+        suffix = upper[:, ::-1].cumsum(axis=1)[:, ::-1]  # sum over j >= i
+        prefix = lower.cumsum(axis=1)
+        prefix -= lower  # sum over j < i
+        grad = (jac[3:] * suffix).sum(axis=0)
+        grad += (jac[:3] * prefix).sum(axis=0)
+        grad *= w
+        return grad

@@ -38,9 +38,7 @@ def path_increment(dp: np.ndarray, dphi: np.ndarray, characteristic_length_m: fl
 
 def quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion ``(x, y, z, w)`` of a 3 x 3 rotation matrix, ``w >= 0`` (Shepperd's method)."""
-    m00, m01, m02 = float(rotation[0, 0]), float(rotation[0, 1]), float(rotation[0, 2])
-    m10, m11, m12 = float(rotation[1, 0]), float(rotation[1, 1]), float(rotation[1, 2])
-    m20, m21, m22 = float(rotation[2, 0]), float(rotation[2, 1]), float(rotation[2, 2])
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float).tolist()
     trace = m00 + m11 + m22
     if trace > 0.0:
         k = 0.5 / math.sqrt(trace + 1.0)
@@ -54,16 +52,16 @@ def quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
     else:
         k = 0.5 / math.sqrt(1.0 + m22 - m00 - m11)
         q = (k * (m02 + m20), k * (m12 + m21), 0.25 / k, k * (m10 - m01))
-    out = np.array(q)
-    out /= math.sqrt(float(out @ out))
-    if out[3] < 0.0:
-        out = -out
-    return out
+    x, y, z, w = q
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0:
+        norm = -norm
+    return np.array((x / norm, y / norm, z / norm, w / norm))
 
 
 def matrix_from_quat(quat: np.ndarray) -> np.ndarray:
     """3 x 3 rotation matrix of a quaternion ``(x, y, z, w)`` (normalised first)."""
-    x, y, z, w = (float(v) for v in quat)
+    x, y, z, w = np.asarray(quat, dtype=float).tolist()
     n = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / n, y / n, z / n, w / n
     return np.array(

@@ -226,20 +226,20 @@ class SStarEstimator:
         if n == 1:
             p0 = rows[0, cols].tolist()
             return float(s_all[0]), sum(weights[i] * (feature[i] - p0[i]) ** 2 for i in range(m))
-        j0 = int(np.searchsorted(s_all[:n], s_prev, side="right")) - 1
+        j0 = int(s_all[:n].searchsorted(s_prev, side="right")) - 1
         j0 = min(max(j0, 0), n - 2)
         s_lo = s_prev - cfg.window_back_s
         s_hi = s_prev + cfg.window_ahead_s
         k_min = max(j0 - cfg.max_window_samples // 4, 0)
         k_max = min(j0 + cfg.max_window_samples, n - 2)
-        # one block of points around j0, extended on demand (rarely)
-        b_lo = max(j0 - 4, 0)
-        b_hi = min(j0 + 12, n - 1)
+        # one block of points around j0 (a walk usually visits 3-4 segments), extended on demand
+        b_lo = max(j0 - 2, 0)
+        b_hi = min(j0 + 6, n - 1)
         pts = rows[b_lo : b_hi + 1, cols].tolist()
 
         if quat:
             ref = pts[j0 - b_lo]
-            if sum(feature[i] * ref[i] for i in range(3, 7)) < 0.0:
+            if feature[3] * ref[3] + feature[4] * ref[4] + feature[5] * ref[5] + feature[6] * ref[6] < 0.0:
                 for i in range(3, 7):
                     feature[i] = -feature[i]
         rng = range(m)

@@ -41,7 +41,7 @@ from mm_coordination.path import matrix_from_quat, path_increment, quat_from_mat
 from mm_coordination.redundancy import (
     RedundancyResolver,
     ResolverConfig,
-    nullspace_gradient,
+    joint_limit_gradient,
     saturate_whole_body,
     velocity_limits,
 )
@@ -88,6 +88,7 @@ ROW_SIZE = 43
 # Columns interpolated by plain lerp (everything up to the velocity block), and the velocity block.
 _N_POS = 27
 _SL_VEL = slice(27, ROW_SIZE)
+_QUAT_STARTS = (SL_QUAT_EE_W.start, SL_QUAT_EE_A.start)
 
 
 class PlanError(ValueError):
@@ -311,13 +312,27 @@ class Plan:
         n = self._n
         if n == 0:
             raise PlanError("empty plan")
-        if n == 1 or s <= self._s[0]:
+        s_all = self._s
+        if n == 1 or s <= s_all[0]:
             return 0, 0.0
-        if s >= self._s[n - 1]:
+        if s >= s_all[n - 1]:
             return n - 1, 0.0
-        i = int(np.searchsorted(self._s[:n], s, side="right")) - 1
-        s0 = self._s[i]
-        return i, (s - s0) / (self._s[i + 1] - s0)
+        i = int(s_all[:n].searchsorted(s, side="right")) - 1
+        s0 = float(s_all[i])
+        return i, (s - s0) / (float(s_all[i + 1]) - s0)
+
+    def _segment_near(self, s: float, hint: int) -> tuple[int, float]:
+        """:meth:`segment_at`, checking segment ``hint`` and the next one before a binary search."""
+        n = self._n
+        s_all = self._s
+        if 0 <= hint and hint + 2 < n:
+            s0, s1, s2 = s_all[hint : hint + 3].tolist()
+            if s_all[0] < s < s_all[n - 1]:
+                if s0 <= s < s1:
+                    return hint, (s - s0) / (s1 - s0)
+                if s1 <= s < s2:
+                    return hint + 1, (s - s1) / (s2 - s1)
+        return self.segment_at(s)
 
     def _interpolate(self, i: int, alpha: float, out: np.ndarray) -> np.ndarray:
         rows = self._rows
@@ -329,18 +344,22 @@ class Plan:
             return out
         r0 = rows[i]
         r1 = rows[i + 1]
-        np.subtract(r1[:_N_POS], r0[:_N_POS], out=out[:_N_POS])
-        out[:_N_POS] *= alpha
-        out[:_N_POS] += r0[:_N_POS]
-        for sl in (SL_QUAT_EE_W, SL_QUAT_EE_A):
-            q0 = r0[sl]
-            q1 = r1[sl]
-            if float(q0 @ q1) < 0.9995:  # a large rotation within one segment: true slerp
-                out[sl] = quat_slerp(q0, q1, alpha)
-            else:  # normalised lerp: equal to slerp to ~1e-10 at these angles, exact at samples
-                quat = out[sl]
-                quat /= math.sqrt(float(quat @ quat))
+        # lerp the whole row (three vector operations), then the segment's velocities over it
+        np.subtract(r1, r0, out=out)
+        out *= alpha
+        out += r0
         out[_SL_VEL] = r1[_SL_VEL]
+        a = r0.tolist()
+        b = r1.tolist()
+        o = out.tolist()
+        for k in _QUAT_STARTS:
+            a0, a1, a2, a3 = a[k : k + 4]
+            b0, b1, b2, b3 = b[k : k + 4]
+            if a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3 < 0.9995:  # a large rotation within one segment: true slerp
+                out[k : k + 4] = quat_slerp(r0[k : k + 4], r1[k : k + 4], alpha)
+            else:  # normalised lerp: equal to slerp to ~1e-10 at these angles, exact at samples
+                o0, o1, o2, o3 = o[k : k + 4]
+                out[k : k + 4] /= math.sqrt(o0 * o0 + o1 * o1 + o2 * o2 + o3 * o3)
         return out
 
     def at(self, s: float, out: np.ndarray | None = None) -> PlanPoint:
@@ -515,6 +534,9 @@ class PlanGenerator:
         self._pushes = 0
         self._u0 = np.zeros(model.n_u)
         self._row = np.empty(ROW_SIZE)
+        self._error = np.empty(6)
+        ju = model.J_u
+        self._ju = (float(ju[0, 0]), float(ju[0, 1]), float(ju[1, 0]), float(ju[1, 1]))
         pose = model.ee_pose_in_world(self._base, self._q)
         self._p_ref = pose.translation.copy()
         self._rot_ref = pose.rotation.copy()
@@ -553,7 +575,9 @@ class PlanGenerator:
             self._progress = max(self._progress, min(float(s_star), self._s))
 
     # ------------------------------------------------------------------ core
-    def _append(self, v_w: np.ndarray, qdot: np.ndarray, sdot: float, twist: np.ndarray) -> None:
+    def _append(
+        self, v_w: np.ndarray | tuple[float, float], qdot: np.ndarray, sdot: float, twist: np.ndarray
+    ) -> None:
         row = self._row
         row[COL_S] = self._s
         row[COL_T] = self._t
@@ -589,7 +613,7 @@ class PlanGenerator:
             What happened (see :class:`PushResult`).
         """
         twist = np.asarray(twist_world, dtype=float)
-        if twist.shape != (6,) or not np.all(np.isfinite(twist)) or not (math.isfinite(dt) and dt > 0.0):
+        if twist.shape != (6,) or not np.isfinite(twist).all() or not (math.isfinite(dt) and dt > 0.0):
             return PushResult(False, False, self.backlog_s, "invalid", 0.0)
         self._t += dt
         if self.holding:
@@ -597,40 +621,64 @@ class PlanGenerator:
             return PushResult(False, False, self.backlog_s, "backlog", 0.0)
         cfg = self.config
         length = cfg.characteristic_length_m
-        ds_nominal = path_increment(twist[:3] * dt, twist[3:] * dt, length)
+        v0, v1, v2, w0, w1, w2 = twist.tolist()
+        ds_nominal = path_increment((v0 * dt, v1 * dt, v2 * dt), (w0 * dt, w1 * dt, w2 * dt), length)
         if ds_nominal < cfg.min_ds_m:
             return PushResult(True, False, self.backlog_s, "idle", 1.0)
         model = self.model
         kin = model.kinematics(self._base, self._q)
         pose = kin.pose_ee_in_world
-        error = np.empty(6)
-        error[:3] = self._p_ref - pose.translation
+        error = self._error
+        np.subtract(self._p_ref, pose.translation, out=error[:3])
         error[3:] = pin.log3(self._rot_ref @ pose.rotation.T)
         if self._pushes % cfg.nullspace_every == 0:
-            self._u0 = nullspace_gradient(model, self._q, cfg.resolver)
+            self._u0 = self._nullspace_term(kin.jacobian_arm_world)
         self._pushes += 1
         # One solve for feed-forward + feedback; the common saturation factor time-scales the
         # reference (it advances by scale * twist), so the plan stays feasible for the ideal robot.
-        u = self._resolver.solve(kin.jacobian_m, twist + cfg.gain_per_s * error, self._u0)
+        error *= cfg.gain_per_s
+        error += twist
+        u = self._resolver.solve(kin.jacobian_m, error, self._u0)
         u, scale = saturate_whole_body(model, u, self._limits)
         scale = min(1.0, max(scale, 0.0))
         applied = scale * twist
-        v, omega = (float(x) for x in model.J_u @ u[:2])
-        qdot = u[2:]
+        j00, j01, j10, j11 = self._ju
+        u_l, u_r = u[:2].tolist()
+        v = j00 * u_l + j01 * u_r
+        omega = j10 * u_l + j11 * u_r
         self._base = integrate_base_pose(self._base, v, omega, dt)
         self._d += v * dt
-        q_new = self._q + qdot * dt
-        np.clip(q_new, model.arm_lower, model.arm_upper, out=q_new)
-        qdot = (q_new - self._q) / dt
+        q_old = self._q
+        q_new = u[2:] * dt
+        q_new += q_old
+        np.maximum(q_new, model.arm_lower, out=q_new)  # clip to the joint range
+        np.minimum(q_new, model.arm_upper, out=q_new)
+        qdot = q_new - q_old
+        qdot /= dt
         self._q = q_new
         # Reference: exact integration of the (scaled) world-aligned twist over dt.
-        self._p_ref = self._p_ref + applied[:3] * dt
-        self._rot_ref = pin.exp3(applied[3:] * dt) @ self._rot_ref
+        step = applied * dt
+        self._p_ref = self._p_ref + step[:3]
+        self._rot_ref = pin.exp3(step[3:]) @ self._rot_ref
         self._quat_ref = quat_from_matrix(self._rot_ref)
         self._rot_ref = matrix_from_quat(self._quat_ref)  # stays orthonormal over long runs
         ds = scale * ds_nominal
         if ds < cfg.min_ds_m:
             return PushResult(True, False, self.backlog_s, "idle", scale)
         self._s += ds
-        self._append(np.array([v, omega]), qdot, ds / dt, applied)
+        self._append((v, omega), qdot, ds / dt, applied)
         return PushResult(True, True, self.backlog_s, "ok", scale)
+
+    def _nullspace_term(self, jacobian_arm: np.ndarray) -> np.ndarray:
+        """``nullspace_gradient`` of the current joints, from the arm Jacobian already computed.
+
+        Args:
+            jacobian_arm: (6, 7) arm Jacobian at the current configuration (any rotated frame).
+        """
+        resolver = self.config.resolver
+        u0 = np.zeros(self.model.n_u)
+        if resolver.manipulability_gain > 0.0:
+            u0[2:] += resolver.manipulability_gain * self.model.manipulability_gradient_of_jacobian(jacobian_arm)
+        if resolver.joint_limit_gain > 0.0:
+            u0[2:] += resolver.joint_limit_gain * joint_limit_gradient(self.model, self._q)
+        return u0

@@ -12,14 +12,20 @@ Three inverses are offered (design.md section 3):
   weighted Jacobian as well.
 
 The null-space term always uses the exact projector of the (weighted) Jacobian, so it never
-disturbs the task, even with damping. All maths is done through the eigen-decomposition of the
-6 x 6 matrix ``J J^T`` (cheaper than an SVD of J for the 6 x 9 case).
+disturbs the task, even with damping. The maths is done through the eigen-decomposition of the
+6 x 6 matrix ``J J^T`` (cheaper than an SVD of J for the 6 x 9 case). DLS away from singularities
+(the common case) takes a shortcut with the same result: a Cholesky factorisation of
+``J J^T - singular_threshold^2 I`` succeeds exactly when ``sigma_min > singular_threshold``, i.e.
+when no damping applies, and then ``u = J^T (J J^T)^-1 (r_dot - J u0) + u0`` is one Cholesky solve.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
+import eigenpy  # ships with Pinocchio
 import numpy as np
 
 from mm_coordination.model import WholeBodyModel
@@ -32,11 +38,39 @@ __all__ = [
     "nullspace_gradient",
     "saturate_common",
     "saturate_whole_body",
+    "sigma_min_exceeds",
     "velocity_limits",
 ]
 
 METHODS = ("pinv", "weighted", "dls")
 _RANK_TOL = 1e-8  # singular values below this count as zero (rank decision) [Jacobian units]
+_LLT_OK = eigenpy.ComputationInfo.Success
+_SHIFTS: dict[tuple[int, float], np.ndarray] = {}
+
+
+def _shifted_identity(size: int, value: float) -> np.ndarray:
+    """``value * I`` of the given size, cached (read-only; the control loop subtracts it every step)."""
+    key = (size, value)
+    shift = _SHIFTS.get(key)
+    if shift is None:
+        shift = value * np.eye(size)
+        shift.flags.writeable = False
+        if len(_SHIFTS) < 64:
+            _SHIFTS[key] = shift
+    return shift
+
+
+def sigma_min_exceeds(gram: np.ndarray, threshold: float) -> bool:
+    """True when the smallest eigenvalue of the symmetric ``gram`` exceeds ``threshold^2``.
+
+    One Cholesky factorisation of ``gram - threshold^2 I`` (positive definite exactly then), much
+    cheaper than an eigen-decomposition when only the comparison matters.
+
+    Args:
+        gram: (m, m) symmetric matrix, e.g. ``J J^T``.
+        threshold: Singular-value threshold (of J) [Jacobian units].
+    """
+    return eigenpy.LLT(gram - _shifted_identity(gram.shape[0], threshold * threshold)).info() == _LLT_OK
 
 
 @dataclass(frozen=True)
@@ -85,12 +119,17 @@ class RedundancyResolver:
         """Args: config: the resolver's configuration."""
         self.config = config
         self._sigma_min = float("nan")
+        self._gram: np.ndarray | None = None  # set when sigma_min is computed on demand
         self._damping = 0.0
+        self._fast_dls = config.method == "dls" and config.singular_threshold > _RANK_TOL
         use_weights = config.weights is not None and config.method in ("weighted", "dls")
         self._inv_sqrt_w = 1.0 / np.sqrt(np.asarray(config.weights)) if use_weights else None
 
     def last_sigma_min(self) -> float:
         """Smallest singular value of the last (weighted) Jacobian solved (NaN before any solve)."""
+        if self._gram is not None:  # the undamped DLS shortcut defers this eigenvalue
+            self._sigma_min = math.sqrt(max(float(np.linalg.eigvalsh(self._gram)[0]), 0.0))
+            self._gram = None
         return self._sigma_min
 
     def last_damping(self) -> float:
@@ -124,7 +163,26 @@ class RedundancyResolver:
             jac_t = jac * scale
         else:
             jac_t = jac
-        evals, basis = np.linalg.eigh(jac_t @ jac_t.T)  # ascending, sigma_i^2
+        u0_t = None
+        if u0 is not None:
+            u0_arr = np.asarray(u0, dtype=float)
+            if u0_arr.shape != (n,):
+                raise ValueError(f"u0 has shape {u0_arr.shape}, expected ({n},)")
+            u0_t = u0_arr / scale if scale is not None else u0_arr
+        gram = jac_t @ jac_t.T
+        if self._fast_dls and m <= n and sigma_min_exceeds(gram, self.config.singular_threshold):
+            # sigma_min > threshold > rank tolerance: no damping, full rank, J_t^+ = J_t^T gram^-1
+            self._gram = gram
+            self._damping = 0.0
+            llt = eigenpy.LLT(gram)
+            if u0_t is None:
+                u_t = jac_t.T @ llt.solve(rdot)
+            else:
+                u_t = jac_t.T @ llt.solve(rdot - jac_t @ u0_t)
+                u_t += u0_t
+            return u_t * scale if scale is not None else u_t
+        self._gram = None
+        evals, basis = np.linalg.eigh(gram)  # ascending, sigma_i^2
         sigma2 = np.maximum(evals, 0.0)
         rank_max = min(m, n)
         self._sigma_min = float(np.sqrt(sigma2[m - rank_max]))
@@ -142,11 +200,7 @@ class RedundancyResolver:
             inv_task[nonzero] = 1.0 / sigma2[nonzero]
         # u_t = J_t^T U diag(inv) U^T r_dot
         u_t = jac_t.T @ (basis @ (inv_task * (basis.T @ rdot)))
-        if u0 is not None:
-            u0_arr = np.asarray(u0, dtype=float)
-            if u0_arr.shape != (n,):
-                raise ValueError(f"u0 has shape {u0_arr.shape}, expected ({n},)")
-            u0_t = u0_arr / scale if scale is not None else u0_arr
+        if u0_t is not None:
             inv_exact = np.zeros(m)
             inv_exact[nonzero] = 1.0 / sigma2[nonzero]
             # P u0 = u0 - J_t^T U diag(1/sigma^2) U^T J_t u0  (exact projector onto ker J_t)
@@ -202,15 +256,15 @@ def saturate_common(u: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, floa
     lim = np.asarray(limits, dtype=float)
     if u_arr.shape != lim.shape:
         raise ValueError(f"u {u_arr.shape} and limits {lim.shape} differ in shape")
-    if np.any(~(lim > 0.0)):
+    if not (lim > 0.0).all():
         raise ValueError(f"limits must be positive, got {lim}")
-    if not np.all(np.isfinite(u_arr)):
+    if not np.isfinite(u_arr).all():
         return np.zeros_like(u_arr), 0.0
     magnitude = np.abs(u_arr)
     over = magnitude > lim
-    if not np.any(over):
+    if not over.any():
         return u_arr.copy(), 1.0
-    factor = float(np.min(lim[over] / magnitude[over]))
+    factor = float((lim[over] / magnitude[over]).min())
     return u_arr * factor, factor
 
 
@@ -243,7 +297,10 @@ def saturate_whole_body(
     scaled, factor = saturate_common(u, lim)
     if factor == 0.0:
         return scaled, factor
-    v, w = model.J_u @ scaled[:2]
+    ju = model.J_u
+    u_l, u_r = float(scaled[0]), float(scaled[1])
+    v = float(ju[0, 0]) * u_l + float(ju[0, 1]) * u_r
+    w = float(ju[1, 0]) * u_l + float(ju[1, 1]) * u_r
     extra = 1.0
     if abs(v) > model.params.base_max_linear_mps:
         extra = min(extra, model.params.base_max_linear_mps / abs(v))
