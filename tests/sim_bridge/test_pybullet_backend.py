@@ -90,8 +90,12 @@ def test_cmd_vel_with_model_chi_roughly_achieves_omega(fresh) -> None:
     fresh.set_base_velocity(0.3, 0.4)  # driver uses chi = robot_params().slip_factor
     fresh.step(4.0)
     s = fresh.state()
-    assert s.angular_velocity_base_in_base[2] == pytest.approx(0.4, rel=0.25)
-    assert s.linear_velocity_base_in_base[0] == pytest.approx(0.3, rel=0.1)
+    # The true chi varies with the motion, as on a real skid-steer: measured with the drive's PI
+    # wheel loop, 1.2 in this drive-and-turn, 1.7 turning slowly on the spot, 1.3 turning fast.
+    # One model chi (1.5) is therefore right to within about 30 %, not better.
+    assert s.angular_velocity_base_in_base[2] == pytest.approx(0.4, rel=0.3)
+    # base_link is not the centre of rotation while skidding (measured +10 % while turning).
+    assert s.linear_velocity_base_in_base[0] == pytest.approx(0.3, rel=0.15)
 
 
 def test_odometry_with_geometric_track_drifts_under_slip() -> None:
@@ -209,3 +213,50 @@ def test_step_raises_no_warnings(fresh, capfd) -> None:
     out, err = capfd.readouterr()
     assert "warning" not in (out + err).lower()
     assert "error" not in (out + err).lower()
+
+
+def test_motor_force_limit_is_the_configured_one() -> None:
+    """Independent check of the torque limit: joint 7 accelerates at effort / inertia.
+
+    PyBullet scales a motor's force limit by its sub-step count; the backend compensates. With
+    a tiny effort, joint 7 (axis through its link's centre of mass, so no gravity torque)
+    accelerates at tau / I_zz of the links it carries.
+    """
+    from mm_sim_bridge import ArmDynamicsConfig
+
+    scale = 1e-3  # joint 7: 20 N m x 1e-3 = 0.02 N m
+    backend = PyBulletBackend(SimConfig(arm=ArmDynamicsConfig(
+        time_constant_s=0.0, effort_scale=scale, position_gain_per_s=0.0)))
+    try:
+        izz = 0.0012 + 0.000225  # arm_link_7 + ee_link about the joint axis [kg m^2] (URDF)
+        accel = P.arm_limits.effort[6] * scale / izz  # rad/s^2
+        qd = np.zeros(7)
+        qd[6] = 2.0  # rad/s, never reached in the window
+        backend.set_arm_velocities(qd)
+        backend.step(0.05)
+        expected = accel * 0.05
+        assert backend.state().qd_arm_radps[6] == pytest.approx(expected, rel=0.15)
+    finally:
+        backend.close()
+
+
+def test_arm_pushing_an_obstacle_with_full_shoulder_torque_does_not_turn_the_base(fresh) -> None:
+    """Joint 1 at full effort (150 N m) against the slab: the arm stops, the base holds.
+
+    The push is ~240 N at ~0.8 m ahead of the base centre, below what the wheel-ground
+    friction of the ~130 kg base resists; the base creeps by at most a few degrees.
+    """
+    qd = np.zeros(7)
+    qd[0] = 0.4  # rad/s: the EE moves sideways
+    fresh.set_arm_velocities(qd)
+    fresh.step(0.3)
+    fresh.block_arm(True)
+    s0 = fresh.state()
+    fresh.step(3.0)
+    s = fresh.state()
+    assert abs(s.qd_arm_radps[0]) < 0.05  # the obstacle stops joint 1
+    assert abs(s.q_arm_rad[0] - s0.q_arm_rad[0]) < 0.15
+    assert abs(s.yaw_base_in_world - s0.yaw_base_in_world) < 0.05  # rad (~3 deg)
+    assert abs(s.angular_velocity_base_in_base[2]) < 0.01  # rad/s (was 0.23 before the fix)
+    assert np.linalg.norm(s.position_base_in_world[:2] - s0.position_base_in_world[:2]) < 0.03
+    assert upright(s)

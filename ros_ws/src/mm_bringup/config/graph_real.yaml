@@ -31,6 +31,8 @@ graph:
       executable: motion_plan
       module: mm_coordination.nodes.motion_plan
       required: true
+      remappings:
+        /odom: /segway/odom     # the plan starts at the measured robot
     - name: perceptive_reference
       package: mm_coordination
       executable: perceptive_reference

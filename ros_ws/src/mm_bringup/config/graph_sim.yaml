@@ -2,6 +2,12 @@
 # Started by `scripts/mm graph --config config/graph_sim.yaml` (project launcher) or by
 # `ros2 launch mm_bringup graph.launch.py config:=<this file>` on a ROS install.
 # Format: mm_bringup/graph_config.py. Node parameters not set here take the node's defaults.
+# Base measurement: the coordination nodes take the base pose from /ground_truth/odom, standing for
+# an external localization (laser localization, motion capture). Raw wheel odometry cannot see the
+# obstacle: against the wall the stand-in's wheels keep spinning at the commanded speed, so wheel
+# odometry reports a moving base that is standing still (and skid-steer slip drifts it by
+# decimetres over E1). Remove the three remappings to run on wheel odometry, as on a robot without
+# localization; the bag analysis then scores the true EE pose all the same.
 graph:
   name: sim
   use_sim_time: true          # every node follows /clock from the stand-in
@@ -23,16 +29,22 @@ graph:
       executable: motion_plan
       module: mm_coordination.nodes.motion_plan
       required: true
+      remappings:
+        /odom: /ground_truth/odom   # base measurement: see the note at the top
     - name: perceptive_reference
       package: mm_coordination
       executable: perceptive_reference
       module: mm_coordination.nodes.perceptive_reference
       required: true
+      remappings:
+        /odom: /ground_truth/odom   # base measurement: see the note at the top
     - name: coordination_controller
       package: mm_coordination
       executable: coordination_controller
       module: mm_coordination.nodes.coordination_controller
       required: true
+      remappings:
+        /odom: /ground_truth/odom   # base measurement: see the note at the top
       parameters:
         method: perceptive    # perceptive | perceptive_paper | traditional
     - name: joy_player

@@ -38,6 +38,8 @@ from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import matrix_from_quat
 from mm_coordination.perceptive import Estimate
 from mm_coordination.plan import (
+    COL_BASE_X,
+    COL_BASE_Y,
     COL_D,
     COL_SDOT,
     COL_THETA,
@@ -74,6 +76,7 @@ __all__ = [
 ]
 
 CONTROL_METHODS = ("traditional", "perceptive", "perceptive_paper")
+JOINT_LIMIT_BAND_RAD = 0.3  # the perceptive arms' joint-limit push acts this close to a limit [rad]
 
 
 class Measurement(NamedTuple):
@@ -136,6 +139,9 @@ class ControllerConfig:
     Attributes:
         gain_ee_per_s: EE pose gain K_r (traditional) and k_a (both perceptive arms) [1/s].
         gain_base_per_s: k_b of the perceptive base law on (d, theta) [1/s].
+        base_pose_tracking: ``perceptive`` only: the base tracks its planned (x, y, theta) with a
+            nonholonomic tracking law instead of (d, theta) (``perceptive_paper`` keeps eq. 16).
+        gain_base_lateral_per_m2: Lateral-error gain of that law [1/m^2].
         gain_arm_nullspace_per_s: Null-space pull of the perceptive arms toward the planned joints [1/s].
         lead_max_s: Largest lead of s_ref over s* [m of s].
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
@@ -150,6 +156,8 @@ class ControllerConfig:
 
     gain_ee_per_s: float = 5.0
     gain_base_per_s: float = 2.0
+    base_pose_tracking: bool = True
+    gain_base_lateral_per_m2: float = 4.0
     gain_arm_nullspace_per_s: float = 1.0
     lead_max_s: float = 0.03
     lead_ramp_s: float = 0.01
@@ -157,7 +165,7 @@ class ControllerConfig:
     measurement_timeout_s: float = 0.2
     estimate_timeout_s: float = 0.2
     resolver: ResolverConfig = field(default_factory=_default_resolver)
-    arm_resolver: ResolverConfig = field(default_factory=lambda: ResolverConfig(method="dls"))
+    arm_resolver: ResolverConfig = field(default_factory=lambda: ResolverConfig(method="dls", joint_limit_gain=1.0))
     nullspace_every: int = 10
     acceleration_limits: bool = True
 
@@ -461,6 +469,10 @@ class PerceptiveController(Controller):
         if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
             return self._zero("no_estimate", self._s_ref or 0.0)
         assert measurement is not None
+        if not (np.all(np.isfinite(measurement.base_pose)) and np.all(np.isfinite(measurement.q_arm))
+                and np.all(np.isfinite(measurement.base_velocity)) and math.isfinite(measurement.d)
+                and math.isfinite(estimate.s_star)):
+            return self._zero("invalid_measurement", self._s_ref or 0.0)
         s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
         point = PlanPoint(plan._interpolate(i, alpha, self._buf), i)
@@ -472,9 +484,24 @@ class PerceptiveController(Controller):
         # base: eq. 16 on (d, theta)
         base_pose = measurement.base_pose
         v_ff, omega_ff = row[SL_V_W].tolist()
+        v_ff *= scale
+        omega_ff *= scale
         k_b = cfg.gain_base_per_s
-        v = v_ff * scale + k_b * (float(row[COL_D]) - measurement.d)
-        omega = omega_ff * scale + k_b * _wrap(float(row[COL_THETA]) - float(base_pose[2]))
+        e_theta = _wrap(float(row[COL_THETA]) - float(base_pose[2]))
+        if self.compensate and cfg.base_pose_tracking:
+            # Nonholonomic pose tracking of the planned (x, y, theta) (Kanayama et al. 1990): the
+            # base also works off its lateral and longitudinal position error, so slip and lag do
+            # not pile up into a base pose the arm can no longer reach around.
+            c, s_ = math.cos(float(base_pose[2])), math.sin(float(base_pose[2]))
+            dx = float(row[COL_BASE_X]) - float(base_pose[0])
+            dy = float(row[COL_BASE_Y]) - float(base_pose[1])
+            e_x = c * dx + s_ * dy
+            e_y = -s_ * dx + c * dy
+            v = v_ff * math.cos(e_theta) + k_b * e_x
+            omega = omega_ff + k_b * e_theta + cfg.gain_base_lateral_per_m2 * v_ff * e_y
+        else:  # eq. 16 on (d, theta), the seed's base law
+            v = v_ff + k_b * (float(row[COL_D]) - measurement.d)
+            omega = omega_ff + k_b * e_theta
         ju_inv = self._ju_inv
         u[0] = ju_inv[0] * v + ju_inv[1] * omega
         u[1] = ju_inv[2] * v + ju_inv[3] * omega
@@ -484,6 +511,14 @@ class PerceptiveController(Controller):
         jac_arm = jac[:, model._arm_idx_v]
         u0 = row[SL_Q_ARM] - q
         u0 *= cfg.gain_arm_nullspace_per_s
+        if cfg.arm_resolver.joint_limit_gain > 0.0:
+            # Keep off the joint limits (null space only), acting only inside a band near a limit,
+            # so that an arm at rest away from its limits stays at rest.
+            band = JOINT_LIMIT_BAND_RAD
+            low = q - model.arm_lower
+            high = model.arm_upper - q
+            push = np.clip((band - low) / band, 0.0, 1.0) - np.clip((band - high) / band, 0.0, 1.0)
+            u0 += cfg.arm_resolver.joint_limit_gain * push
         k_a = cfg.gain_ee_per_s
         if self.compensate:
             twist = row[SL_TWIST_EE_W] * scale

@@ -45,6 +45,7 @@ __all__ = [
 
 REASONS = ("tracking", "base_lagging", "arm_lagging", "blocked", "end_of_plan", "no_plan")
 _BASE_COLS = slice(11, 13)  # theta (col 11) and d (col 12) are adjacent in a plan row
+_BASE_POSE_COLS = slice(9, 12)  # x, y, theta
 _EE_W_COLS = slice(SL_P_EE_W.start, SL_P_EE_W.start + 7)  # p (3) then quat (4)
 _EE_A_COLS = slice(SL_P_EE_A.start, SL_P_EE_A.start + 7)
 
@@ -188,6 +189,7 @@ class SStarEstimator:
         length = self.config.characteristic_length_m
         self._w_ee = (1.0, 1.0, 1.0) + (4.0 * length * length,) * 4
         self._w_base = (length * length, 1.0)  # (theta, d)
+        self._w_base_pose = (1.0, 1.0, length * length)  # (x, y, theta)
         self._mount = pose_arm_base_in_base
         self.reset()
 
@@ -336,8 +338,15 @@ class SStarEstimator:
         cfg = self.config
         s_end = plan.s_end
         # base: (theta, d)
-        fb = [float(base_measured[1]), float(base_measured[0])]
-        s_b, cost_b = self._search(_BASE_COLS, fb, self._w_base, self._s_b, quat=False)
+        if cfg.method == "compensated" and base_pose is not None:
+            # The default method's base follows its planned pose, so its progress is measured on
+            # the pose: (d, theta) cannot see the lateral offset a lagging, slipping skid-steer
+            # builds up along a curve, and would call a base "ahead" that the arm cannot reach from.
+            fb = [float(base_pose[0]), float(base_pose[1]), float(base_pose[2])]
+            s_b, cost_b = self._search(_BASE_POSE_COLS, fb, self._w_base_pose, self._s_b, quat=False)
+        else:
+            fb = [float(base_measured[1]), float(base_measured[0])]
+            s_b, cost_b = self._search(_BASE_COLS, fb, self._w_base, self._s_b, quat=False)
         # arm / EE
         if cfg.method == "compensated":
             fe = np.asarray(position, dtype=float).tolist() + quat_from_matrix(rotation).tolist()

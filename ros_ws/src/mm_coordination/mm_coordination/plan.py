@@ -47,6 +47,8 @@ from mm_coordination.redundancy import (
 )
 
 __all__ = [
+    "COL_BASE_X",
+    "COL_BASE_Y",
     "COL_D",
     "COL_S",
     "COL_SDOT",
@@ -75,6 +77,8 @@ COL_T = 1
 SL_P_EE_W = slice(2, 5)
 SL_QUAT_EE_W = slice(5, 9)
 SL_BASE = slice(9, 12)
+COL_BASE_X = 9
+COL_BASE_Y = 10
 COL_THETA = 11
 COL_D = 12
 SL_Q_ARM = slice(13, 20)
@@ -445,7 +449,7 @@ class PlanConfig:
     gain_per_s: float = 5.0
     min_ds_m: float = 1e-7
     resolver: ResolverConfig = field(
-        default_factory=lambda: ResolverConfig(method="dls", manipulability_gain=2.0, joint_limit_gain=0.2)
+        default_factory=lambda: ResolverConfig(method="dls", manipulability_gain=10.0, joint_limit_gain=0.2)
     )
     nullspace_every: int = 10
     capacity: int = 4096

@@ -55,15 +55,15 @@ class BaseActuator:
 
     def reset(self) -> None:
         """Back to rest: zero output, empty delay line, no pending start."""
-        self._output = np.zeros(2)
-        self._delay: deque[np.ndarray] = deque([np.zeros(2)] * self._delay_steps)
+        self._output_sides: tuple[float, float] = (0.0, 0.0)
+        self._delay: deque[tuple[float, float]] = deque([(0.0, 0.0)] * self._delay_steps)
         self._start_timer_s = 0.0
         self._starting = False
 
     @property
     def output_radps(self) -> np.ndarray:
         """Current (u_left, u_right) motor targets [rad/s] (a copy)."""
-        return self._output.copy()
+        return np.array(self._output_sides)
 
     def update(self, command_radps: np.ndarray) -> np.ndarray:
         """Advance one period.
@@ -74,17 +74,22 @@ class BaseActuator:
         Returns:
             Motor targets (u_left, u_right) [rad/s] for this period.
         """
-        cmd = np.clip(np.asarray(command_radps, dtype=float), -self.wheel_max_radps,
-                      self.wheel_max_radps)
-        if not np.all(np.isfinite(cmd)):
-            cmd = np.zeros(2)
+        # Scalar arithmetic: two sides do not pay for numpy's per-call overhead (hot path).
+        limit = self.wheel_max_radps
+        left, right = float(command_radps[0]), float(command_radps[1])
+        if not (math.isfinite(left) and math.isfinite(right)):
+            left = right = 0.0
+        left = min(max(left, -limit), limit)
+        right = min(max(right, -limit), limit)
         if self._delay_steps > 0:
-            self._delay.append(cmd)
-            cmd = self._delay.popleft()
-        rest = self.config.rest_threshold_radps
-        at_rest = bool(np.all(np.abs(self._output) < rest))
-        wants_motion = bool(np.any(np.abs(cmd) >= rest))
-        if self.config.start_delay_s > 0.0:
+            self._delay.append((left, right))
+            left, right = self._delay.popleft()
+        cfg = self.config
+        rest = cfg.rest_threshold_radps
+        out_left, out_right = self._output_sides
+        at_rest = abs(out_left) < rest and abs(out_right) < rest
+        wants_motion = abs(left) >= rest or abs(right) >= rest
+        if cfg.start_delay_s > 0.0:
             if at_rest and wants_motion and not self._starting:
                 self._starting = True
                 self._start_timer_s = 0.0
@@ -93,19 +98,21 @@ class BaseActuator:
                     self._starting = False
                 else:
                     self._start_timer_s += self.dt_s
-                    if self._start_timer_s < self.config.start_delay_s:
-                        cmd = np.zeros(2)
+                    if self._start_timer_s < cfg.start_delay_s:
+                        left = right = 0.0
                     else:
                         self._starting = False
-        target = self._output + self._alpha * (cmd - self._output)
-        if self.config.max_wheel_accel_radps2 is not None:
-            step = self.config.max_wheel_accel_radps2 * self.dt_s
-            target = self._output + np.clip(target - self._output, -step, step)
         if not at_rest or wants_motion:
-            self._output = target
+            d_left = self._alpha * (left - out_left)
+            d_right = self._alpha * (right - out_right)
+            if cfg.max_wheel_accel_radps2 is not None:
+                step = cfg.max_wheel_accel_radps2 * self.dt_s
+                d_left = min(max(d_left, -step), step)
+                d_right = min(max(d_right, -step), step)
+            self._output_sides = (out_left + d_left, out_right + d_right)
         else:
-            self._output = np.zeros(2)
-        return self._output.copy()
+            self._output_sides = (0.0, 0.0)
+        return np.array(self._output_sides)
 
 
 class ArmActuator:
@@ -160,7 +167,7 @@ class ArmActuator:
         q = np.asarray(q_rad, dtype=float)
         room_up = np.maximum(self.upper_rad - margin - q, 0.0) / self.dt_s
         room_down = np.minimum(self.lower_rad + margin - q, 0.0) / self.dt_s
-        return np.clip(qd_radps, room_down, room_up)
+        return np.minimum(np.maximum(qd_radps, room_down), room_up)  # np.clip costs 5x more
 
     def update(self, command_radps: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
         """Advance one period.
@@ -175,7 +182,7 @@ class ArmActuator:
         cmd = np.asarray(command_radps, dtype=float)
         if cmd.shape != self._output.shape or not np.all(np.isfinite(cmd)):
             cmd = np.zeros_like(self._output)
-        cmd = np.clip(cmd, -self.velocity_limit_radps, self.velocity_limit_radps)
+        cmd = np.minimum(np.maximum(cmd, -self.velocity_limit_radps), self.velocity_limit_radps)
         self._output = self._output + self._alpha * (cmd - self._output)
         self._output = self.guard(q_rad, self._output)
         return self._output.copy()

@@ -147,7 +147,8 @@ class ObstacleBodies:
         return name in self._bodies
 
     def place(self, name: str, half_extents_m: Sequence[float], position_in_world: Sequence[float],
-              orientation_in_world: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> int:
+              orientation_in_world: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+              friction: float = 0.5) -> int:
         """Create (or move) a static box.
 
         Args:
@@ -155,6 +156,7 @@ class ObstacleBodies:
             half_extents_m: Box half sizes [m], (3,).
             position_in_world: Box centre [m], (3,).
             orientation_in_world: Quaternion (x, y, z, w).
+            friction: Coulomb friction coefficient of the box surface [-].
 
         Returns:
             The body id.
@@ -170,7 +172,7 @@ class ObstacleBodies:
                                   basePosition=list(position_in_world),
                                   baseOrientation=list(orientation_in_world),
                                   physicsClientId=cid)
-        pb.changeDynamics(body, -1, lateralFriction=0.5, physicsClientId=cid)
+        pb.changeDynamics(body, -1, lateralFriction=float(friction), physicsClientId=cid)
         self._bodies[name] = body
         return body
 

@@ -11,6 +11,10 @@ Time: this node drives sim time. A wall-clock timer steps the physics so that si
 becomes zero. Bad commands (NaN/inf, wrong names or counts) are rejected with a throttled error and
 the robot holds (zero command). If a physics step raises or hangs (a watchdog thread notices),
 the stand-in latches a fault: all commands zero, no automatic resume, ``/sim/status`` says ERROR.
+
+Like a careful driver, it refuses motion while more than one node publishes on a command topic
+(the base while ``/cmd_vel`` has two publishers, the arm while an arm command topic has), reports
+and reports incompatible QoS offered to its subscriptions (see docs/safety.md).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -170,11 +175,15 @@ class PyBulletSimNode(Node):
         # Commands keep only the newest message: a backlog of old commands must never refresh
         # the watchdog (or replay stale motion) after the executor was busy stepping physics.
         cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(Twist, "/cmd_vel", self._on_cmd_vel, cmd_qos)
-        self.create_subscription(JointState, "/arm/joint_velocity_command", self._on_arm_js,
-                                 cmd_qos)
-        self.create_subscription(Float64MultiArray, "/joint_group_velocity_controller/command",
-                                 self._on_arm_array, cmd_qos)
+        self.publisher_problems: dict[str, str] = {}
+        self.qos_problems: dict[str, str] = {}
+        for msg_type, topic, callback in ((Twist, "/cmd_vel", self._on_cmd_vel),
+                                          (JointState, "/arm/joint_velocity_command", self._on_arm_js),
+                                          (Float64MultiArray, "/joint_group_velocity_controller/command",
+                                           self._on_arm_array)):
+            events = SubscriptionEventCallbacks(
+                incompatible_qos=lambda status, t=topic: self._on_incompatible_qos(t, status))
+            self.create_subscription(msg_type, topic, callback, cmd_qos, event_callbacks=events)
         self.create_service(SetBool, "/sim/block_base", self._on_block_base)
         self.create_service(SetBool, "/sim/block_arm", self._on_block_arm)
 
@@ -184,6 +193,7 @@ class PyBulletSimNode(Node):
         self._publish_state(self.backend.state())
         self.create_timer(float(v["tick_period_s"]), self._tick)
         self.create_timer(1.0 / float(v["status_rate_hz"]), self._publish_status)
+        self.create_timer(0.1, self._check_publishers)  # wall time: the graph check, 10 Hz
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch_steps, daemon=True)
         self._watchdog.start()
@@ -238,6 +248,28 @@ class PyBulletSimNode(Node):
         else:
             self._set_arm(qd, "")
 
+    def _check_publishers(self) -> None:
+        """One publisher per command topic (case 13): refuse motion while there are more."""
+        problems: dict[str, str] = {}
+        for topic in ("/cmd_vel", "/arm/joint_velocity_command", "/joint_group_velocity_controller/command"):
+            count = self.count_publishers(topic)
+            if count > 1:
+                problems[topic] = f"{count} publishers on {topic}: motion refused until only one is left"
+        for topic, problem in problems.items():
+            if topic not in self.publisher_problems:
+                self.get_logger().warning(problem)
+        for topic in self.publisher_problems:
+            if topic not in problems:
+                self.get_logger().info(f"one publisher on {topic} again: motion allowed")
+        self.publisher_problems = problems
+
+    def _on_incompatible_qos(self, topic: str, status: Any) -> None:
+        policy = getattr(status.last_policy_kind, "name", str(status.last_policy_kind))
+        text = f"incompatible QoS offered on {topic} (policy {policy}, {status.total_count} publisher(s))"
+        self.qos_problems[topic] = text
+        self.get_logger().error(f"{text}: their commands never arrive; robot holds",
+                                throttle_duration_sec=1.0)
+
     def _apply_commands(self) -> None:
         now = self.backend.time_s
         if self.fault:
@@ -245,6 +277,11 @@ class PyBulletSimNode(Node):
             return
         v, w = self._base_cmd if now - self._base_cmd_time <= self.base_timeout_s else (0.0, 0.0)
         qd = self._arm_cmd if now - self._arm_cmd_time <= self.arm_timeout_s else np.zeros(7)
+        if "/cmd_vel" in self.publisher_problems:
+            v, w = 0.0, 0.0
+        if ("/arm/joint_velocity_command" in self.publisher_problems
+                or "/joint_group_velocity_controller/command" in self.publisher_problems):
+            qd = np.zeros(7)
         self.backend.set_base_velocity(v, w)
         self.backend.set_arm_velocities(qd)
 
@@ -381,6 +418,9 @@ class PyBulletSimNode(Node):
         st.hardware_id = "mm_sim_bridge"
         st.level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
         st.message = self.fault if self.fault else "running"
+        if not self.fault and (self.publisher_problems or self.qos_problems):
+            st.level = DiagnosticStatus.WARN
+            st.message = "; ".join(list(self.publisher_problems.values()) + list(self.qos_problems.values()))
         blocked_base = self.backend.obstacles.present("base")
         blocked_arm = self.backend.obstacles.present("arm")
         st.values = [
@@ -389,6 +429,8 @@ class PyBulletSimNode(Node):
             KeyValue(key="base_blocked", value=str(blocked_base)),
             KeyValue(key="arm_blocked", value=str(blocked_arm)),
             KeyValue(key="rejected_commands", value=str(self.rejected)),
+            KeyValue(key="command_publishers", value="; ".join(self.publisher_problems.values())),
+            KeyValue(key="qos_incompatible", value="; ".join(self.qos_problems.values())),
         ]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = _stamp(self.backend.time_s)

@@ -61,7 +61,7 @@ class WheelOdometry:
         self._x = float(x_m)
         self._y = float(y_m)
         self._yaw = float(yaw_rad)
-        self._last = np.asarray(side_angles_rad, dtype=float).copy()
+        self._last = (float(side_angles_rad[0]), float(side_angles_rad[1]))
         self._v = 0.0
         self._omega = 0.0
 
@@ -73,18 +73,23 @@ class WheelOdometry:
             side_speeds_radps: (left, right) encoder speeds [rad/s].
             dt_s: Time since the previous sample [s] (unused for the pose, kept for rates).
         """
-        angles = np.asarray(side_angles_rad, dtype=float)
-        d_left, d_right = (angles - self._last) * self.wheel_radius_m
-        self._last = angles.copy()
+        # Scalar arithmetic (hot path: called every actuator period).
+        left, right = float(side_angles_rad[0]), float(side_angles_rad[1])
+        rho = self.wheel_radius_m
+        d_left = (left - self._last[0]) * rho
+        d_right = (right - self._last[1]) * rho
+        self._last = (left, right)
         distance = 0.5 * (d_left + d_right)
         dyaw = (d_right - d_left) / (self.slip_factor * self.track_m)
         mid = self._yaw + 0.5 * dyaw
         self._x += distance * math.cos(mid)
         self._y += distance * math.sin(mid)
-        self._yaw = math.atan2(math.sin(self._yaw + dyaw), math.cos(self._yaw + dyaw))
-        speeds = np.asarray(side_speeds_radps, dtype=float) * self.wheel_radius_m
-        self._v = 0.5 * float(speeds[0] + speeds[1])
-        self._omega = float(speeds[1] - speeds[0]) / (self.slip_factor * self.track_m)
+        yaw = self._yaw + dyaw
+        self._yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+        speed_left = float(side_speeds_radps[0]) * rho
+        speed_right = float(side_speeds_radps[1]) * rho
+        self._v = 0.5 * (speed_left + speed_right)
+        self._omega = (speed_right - speed_left) / (self.slip_factor * self.track_m)
 
     @property
     def estimate(self) -> Odometry2D:

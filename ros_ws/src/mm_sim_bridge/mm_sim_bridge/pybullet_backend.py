@@ -15,12 +15,21 @@ Modelling choices (the numbers are in :mod:`mm_sim_bridge.config`):
 - Arm velocity targets get an outer correction towards the integrated joint reference
   (``position_gain_per_s``, anti-windup), so a joint commanded to zero velocity holds its position
   under gravity; the correction is constant over the Bullet substeps, so it adds no velocity bias.
+- Torque limits: PyBullet enforces ``force x substeps`` when ``numSubSteps`` is used (the impulse
+  limit is computed with the call's time step and applied in every sub-step); the backend passes
+  ``force / substeps`` so the URDF efforts hold (checked in tests/sim_bridge). Before this, the
+  wheels and arm had 5x their efforts, which let a blocked arm spin the base.
+- Cost (1 kHz, measured): Bullet's step dominates (~40-45 us per physics ms, mostly one
+  articulated-body solve per constraint row: 11 motors + 4 wheel contacts x 3); fixed links are
+  merged (11 links), 5 solver iterations with an early-exit residual; Python per actuator period
+  is kept scalar (~25-45 us).
 - Time: ``step`` advances whole actuator periods (200 Hz default); inside each, Bullet runs
   ``substeps`` physics steps (1 kHz default). Commands are held between calls.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import tempfile
@@ -65,6 +74,48 @@ def simulation_urdf_text(urdf_path: Path, wheel_joints: Sequence[str], wheel_rad
     return ET.tostring(root, encoding="unicode")
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level writes to file descriptor 1 (URDF_MERGE_FIXED_LINKS prints the tree)."""
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _fixed_offset(urdf_path: Path, link: str) -> tuple[str, tuple[float, ...], tuple[float, ...]]:
+    """The nearest ancestor of a link that survives ``URDF_MERGE_FIXED_LINKS``, and the link's pose in it.
+
+    Args:
+        urdf_path: The description's URDF.
+        link: A link name (e.g. the end effector's).
+
+    Returns:
+        (ancestor link name, position [m], quaternion (x, y, z, w)) of ``link`` in the ancestor.
+    """
+    root = ET.parse(urdf_path).getroot()
+    parent_joint = {j.find("child").get("link"): j for j in root.findall("joint")}
+    pos: tuple[float, ...] = (0.0, 0.0, 0.0)
+    orn: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)
+    while link in parent_joint and parent_joint[link].get("type") == "fixed":
+        joint = parent_joint[link]
+        origin = joint.find("origin")
+        xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+        rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+        pos, orn = pb.multiplyTransforms(xyz, pb.getQuaternionFromEuler(rpy), pos, orn)
+        link = joint.find("parent").get("link")
+    return link, tuple(pos), tuple(orn)
+
+
 def _rotation(quaternion: Sequence[float], client_id: int) -> np.ndarray:
     return np.array(pb.getMatrixFromQuaternion(quaternion, physicsClientId=client_id)).reshape(3, 3)
 
@@ -95,6 +146,7 @@ class PyBulletBackend(Backend):
             raise SimBackendError(f"cannot build the PyBullet world: {error}") from error
         dt = cfg.actuator_dt_s
         self._base_act = BaseActuator(cfg.base, dt, p.wheel_max_radps)
+        self._wheel_integral = [0.0, 0.0, 0.0, 0.0]  # drive PI loop state [rad/s]
         lim = p.arm_limits
         self._arm_act = ArmActuator(cfg.arm, dt, np.array(lim.lower), np.array(lim.upper),
                                     np.array(lim.velocity))
@@ -116,6 +168,7 @@ class PyBulletBackend(Backend):
             numSubSteps=cfg.substeps,
             enableConeFriction=int(cfg.ground.cone_friction),
             deterministicOverlappingPairs=1,
+            solverResidualThreshold=float(cfg.solver_residual_threshold),
             physicsClientId=cid,
         )
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
@@ -127,8 +180,13 @@ class PyBulletBackend(Backend):
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as stream:
                 stream.write(text)
-            self.robot_id = pb.loadURDF(tmp, [0.0, 0.0, 0.0], flags=pb.URDF_USE_INERTIA_FROM_FILE,
-                                        physicsClientId=cid)
+            # Fixed links merged into their parents: 11 links instead of 13, and every constraint
+            # row's cost in Bullet grows with the link count (~6 % less physics time).
+            with _quiet_stdout():
+                self.robot_id = pb.loadURDF(
+                    tmp, [0.0, 0.0, 0.0],
+                    flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_MERGE_FIXED_LINKS,
+                    physicsClientId=cid)
         finally:
             os.unlink(tmp)
         joint_index: dict[str, int] = {}
@@ -142,15 +200,22 @@ class PyBulletBackend(Backend):
         try:
             self._wheel_idx = [joint_index[n] for n in p.wheel_joints]
             self._arm_idx = [joint_index[n] for n in p.arm_joints]
-            self._ee_idx = link_index[p.ee_link]
+            ee_parent, self._ee_offset_pos, self._ee_offset_orn = _fixed_offset(p.urdf_path,
+                                                                                 p.ee_link)
+            self._ee_idx = link_index[ee_parent]
         except KeyError as error:
             raise SimBackendError(f"URDF lacks joint or link {error}") from error
         self._all_idx = self._wheel_idx + self._arm_idx
         torque = cfg.base.wheel_torque_limit_nm
         wheel_forces = [torque if torque is not None else max_force[n] for n in p.wheel_joints]
         arm_forces = [e * cfg.arm.effort_scale for e in p.arm_limits.effort]
-        self._wheel_forces = wheel_forces
-        self._arm_forces = arm_forces
+        # PyBullet turns a motor's force limit into an impulse limit with the *call's* time step
+        # (fixedTimeStep = one actuator period) and applies that limit in every one of the
+        # numSubSteps physics steps: the force limit it enforces is substeps x the one passed.
+        # Passing force / substeps enforces the configured limit (tests/sim_bridge checks it).
+        scale = 1.0 / cfg.substeps
+        self._wheel_forces = [f * scale for f in wheel_forces]
+        self._arm_forces = [f * scale for f in arm_forces]
         for idx in self._all_idx:  # disable the default velocity motors until the first step
             pb.setJointMotorControl2(self.robot_id, idx, pb.VELOCITY_CONTROL, force=0.0,
                                      physicsClientId=cid)
@@ -158,6 +223,7 @@ class PyBulletBackend(Backend):
         info = pb.getDynamicsInfo(self.robot_id, -1, physicsClientId=cid)
         self._inertial_pos = np.array(info[3])
         self._inertial_orn = np.array(info[4])
+        self._inertial_inv = pb.invertTransform(info[3], info[4])
         # Front-most point of the base (chassis and wheels) in base_link, for the base obstacle.
         front = -math.inf
         for link in [-1] + self._wheel_idx:
@@ -211,6 +277,7 @@ class PyBulletBackend(Backend):
             pb.resetJointState(rid, idx, float(value), 0.0, physicsClientId=cid)
         self._base_act.reset()
         self._arm_act.reset()
+        self._wheel_integral = [0.0, 0.0, 0.0, 0.0]
         self.stop()
         self.yaw_bias_radps = 0.0
         self.set_wheel_friction(self.config.ground.wheel_friction)
@@ -234,64 +301,80 @@ class PyBulletBackend(Backend):
         dt = self.config.actuator_dt_s
         max_err = self.config.arm.max_following_error_rad
         kp = self.config.arm.position_gain_per_s
+        wheel_idx, arm_idx = self._wheel_idx, self._arm_idx
+        wheel_forces, arm_forces = self._wheel_forces, self._arm_forces
+        control, step = pb.setJointMotorControlArray, pb.stepSimulation
+        velocity_control = pb.VELOCITY_CONTROL
+        ki = self.config.base.velocity_integral_gain_per_s * dt
+        i_max = self.config.base.velocity_integral_limit_radps
+        integral = self._wheel_integral
         try:
             for _ in range(n):
                 if odometry and self.schedule.events:
                     for event in self.schedule.due(self._t):
                         self.apply_event(event)
-                sides = self._base_act.update(self._cmd_sides)
+                left, right = self._base_act.update(self._cmd_sides).tolist()
                 if self.yaw_bias_radps != 0.0:
                     bias = (0.5 * self.yaw_bias_radps * self.command_slip_factor
                             * self.params.track_m / self.params.wheel_radius_m)
-                    sides = sides + np.array([-bias, bias])
-                qd = self._arm_act.update(self._cmd_arm, self._q_arm)
+                    left, right = left - bias, right + bias
+                q_arm = self._q_arm
+                qd = self._arm_act.update(self._cmd_arm, q_arm)
                 # Outer loop on the integrated reference (anti-windup: kept near the measurement).
-                q_ref = np.clip(self._q_ref, self._q_arm - max_err, self._q_arm + max_err)
-                qd_target = self._arm_act.guard(self._q_arm, qd + kp * (q_ref - self._q_arm))
-                pb.setJointMotorControlArray(rid, self._wheel_idx, pb.VELOCITY_CONTROL,
-                                             targetVelocities=[sides[0], sides[0], sides[1],
-                                                               sides[1]],
-                                             forces=self._wheel_forces, physicsClientId=cid)
-                pb.setJointMotorControlArray(rid, self._arm_idx, pb.VELOCITY_CONTROL,
-                                             targetVelocities=qd_target.tolist(),
-                                             forces=self._arm_forces, physicsClientId=cid)
-                pb.stepSimulation(physicsClientId=cid)
+                q_ref = np.minimum(np.maximum(self._q_ref, q_arm - max_err), q_arm + max_err)
+                qd_target = self._arm_act.guard(q_arm, qd + kp * (q_ref - q_arm))
+                # The drive's PI wheel-speed loop: integral action on top of Bullet's soft motor.
+                targets = (left, left, right, right)
+                wd = self._wheel_qd_list
+                for k in range(4):
+                    if targets[k] == 0.0:
+                        integral[k] = 0.0  # at rest the drive brakes: no creeping integral
+                    else:
+                        integral[k] = min(i_max, max(-i_max, integral[k] + ki * (targets[k] - wd[k])))
+                control(rid, wheel_idx, velocity_control,
+                        targetVelocities=[targets[k] + integral[k] for k in range(4)],
+                        forces=wheel_forces, physicsClientId=cid)
+                control(rid, arm_idx, velocity_control, targetVelocities=qd_target.tolist(),
+                        forces=arm_forces, physicsClientId=cid)
+                step(physicsClientId=cid)
                 self._q_ref = q_ref + dt * qd
                 self._t += dt
                 self._read_joints()
                 if odometry:
-                    self._odom.update(self._side_angles(), self._side_speeds(), dt)
+                    w = self._wheel_q_list
+                    wd = self._wheel_qd_list
+                    self._odom.update((0.5 * (w[0] + w[1]), 0.5 * (w[2] + w[3])),
+                                      (0.5 * (wd[0] + wd[1]), 0.5 * (wd[2] + wd[3])), dt)
         except pb.error as error:
             raise SimBackendError(f"PyBullet step failed at t = {self._t:.3f} s: {error}") from error
 
     def _read_joints(self) -> None:
         states = pb.getJointStates(self.robot_id, self._all_idx, physicsClientId=self.client_id)
-        pos = np.array([s[0] for s in states])
-        vel = np.array([s[1] for s in states])
-        self._wheel_q, self._wheel_qd = pos[:4], vel[:4]
-        self._q_arm, self._qd_arm = pos[4:], vel[4:]
+        pos = [s[0] for s in states]
+        vel = [s[1] for s in states]
+        self._wheel_q_list, self._wheel_qd_list = pos[:4], vel[:4]
+        self._wheel_q, self._wheel_qd = np.array(pos[:4]), np.array(vel[:4])
+        self._q_arm, self._qd_arm = np.array(pos[4:]), np.array(vel[4:])
 
     def _side_angles(self) -> np.ndarray:
         return np.array([0.5 * (self._wheel_q[0] + self._wheel_q[1]),
                          0.5 * (self._wheel_q[2] + self._wheel_q[3])])
 
-    def _side_speeds(self) -> np.ndarray:
-        return np.array([0.5 * (self._wheel_qd[0] + self._wheel_qd[1]),
-                         0.5 * (self._wheel_qd[2] + self._wheel_qd[3])])
-
     def _base_state(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
         """base_link (position, quaternion, yaw, linear vel in base, angular vel in base)."""
         cid, rid = self.client_id, self.robot_id
         pos_com, orn_com = pb.getBasePositionAndOrientation(rid, physicsClientId=cid)
-        inv_pos, inv_orn = pb.invertTransform(self._inertial_pos.tolist(),
-                                              self._inertial_orn.tolist())
-        pos, orn = pb.multiplyTransforms(pos_com, orn_com, inv_pos, inv_orn)
+        pos, orn = pb.multiplyTransforms(pos_com, orn_com, *self._inertial_inv)
         rot = _rotation(orn, cid)
         lin_com, ang = pb.getBaseVelocity(rid, physicsClientId=cid)
-        ang_w = np.array(ang)
-        lin_w = np.array(lin_com) + np.cross(ang_w, np.array(pos) - np.array(pos_com))
+        # v_link = v_com + w x (p_link - p_com), written out (np.cross costs ~20 us)
+        rx, ry, rz = pos[0] - pos_com[0], pos[1] - pos_com[1], pos[2] - pos_com[2]
+        wx, wy, wz = ang
+        lin_w = np.array([lin_com[0] + wy * rz - wz * ry, lin_com[1] + wz * rx - wx * rz,
+                          lin_com[2] + wx * ry - wy * rx])
         yaw = math.atan2(rot[1, 0], rot[0, 0])
-        return np.array(pos), np.array(orn), yaw, rot.T @ lin_w, rot.T @ ang_w
+        rot_t = rot.T
+        return np.array(pos), np.array(orn), yaw, rot_t.dot(lin_w), rot_t.dot(np.array(ang))
 
     def state(self) -> SimState:
         self._check_open()
@@ -314,9 +397,16 @@ class PyBulletBackend(Backend):
 
     def ee_position_in_world(self) -> tuple[np.ndarray, np.ndarray]:
         """ee_link origin position [m] and linear velocity [m/s] in the world."""
+        cid = self.client_id
         link = pb.getLinkState(self.robot_id, self._ee_idx, computeLinkVelocity=1,
-                               computeForwardKinematics=1, physicsClientId=self.client_id)
-        return np.array(link[4]), np.array(link[6])
+                               computeForwardKinematics=1, physicsClientId=cid)
+        # ee_link may be merged into its parent: its origin is a fixed offset from the parent's
+        # link frame; the reported velocities are those of the parent's centre of mass.
+        p_ee, _ = pb.multiplyTransforms(link[4], link[5], self._ee_offset_pos,
+                                        self._ee_offset_orn)
+        p_ee = np.array(p_ee)
+        v_ee = np.array(link[6]) + np.cross(np.array(link[7]), p_ee - np.array(link[0]))
+        return p_ee, v_ee
 
     # ------------------------------------------------------------------ events
     def apply_event(self, event: Event) -> None:
@@ -377,7 +467,20 @@ class PyBulletBackend(Backend):
         d = d / norm
         size = np.array(cfg.arm_slab_size_m)
         centre = p_ee + d * (cfg.arm_clearance_m + cfg.arm_gap_m + 0.5 * size[2])
-        self.obstacles.place("arm", 0.5 * size, centre, quaternion_z_to(d))
+        orn = quaternion_z_to(d)
+        body = self.obstacles.place("arm", 0.5 * size, centre, orn, friction=cfg.arm_slab_friction)
+        # A slab across the EE's path can cut through the forearm behind it; an overlapping
+        # body is pushed out by the contact solver with a violent impulse. Move the slab on
+        # along d until every robot link is at least the gap away from it.
+        cid = self.client_id
+        for _ in range(50):
+            points = pb.getClosestPoints(body, self.robot_id, distance=cfg.arm_gap_m,
+                                         physicsClientId=cid)
+            if not points:
+                break
+            shift = cfg.arm_gap_m - min(point[8] for point in points) + 1e-3
+            centre = centre + d * shift
+            pb.resetBasePositionAndOrientation(body, centre.tolist(), orn, physicsClientId=cid)
 
     # ------------------------------------------------------------------ lifetime
     def _check_open(self) -> None:

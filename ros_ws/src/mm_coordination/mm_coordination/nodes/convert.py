@@ -16,6 +16,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 
+MAX_JOINT_POSITION_RAD = 100.0  # rad: a requested joint farther out is a broken driver (revolute arm joints)
+
+
 class MessageError(ValueError):
     """A message that must not reach the algorithms (missing joints, NaN, wrong shape...)."""
 
@@ -43,7 +46,8 @@ def joints_from_msg(
     """Positions (and velocities) of ``names`` from a JointState in any order.
 
     Raises:
-        MessageError: a joint is missing, arrays disagree in length, or a value is not finite.
+        MessageError: a joint is missing, arrays disagree in length, a value is not finite, or a
+            position is beyond ``MAX_JOINT_POSITION_RAD``.
     """
     if len(msg.position) != len(msg.name):
         raise MessageError(f"joint_states: {len(msg.name)} names but {len(msg.position)} positions")
@@ -55,6 +59,8 @@ def joints_from_msg(
     position = np.asarray(msg.position, dtype=float)[rows]
     if not np.all(np.isfinite(position)):
         raise MessageError("joint_states: non-finite position")
+    if np.any(np.abs(position) > MAX_JOINT_POSITION_RAD):
+        raise MessageError(f"joint_states: position beyond +-{MAX_JOINT_POSITION_RAD:g} rad")
     velocity = None
     if len(msg.velocity) == len(msg.name):
         velocity = np.asarray(msg.velocity, dtype=float)[rows]

@@ -8,11 +8,19 @@ commands when measurements, the plan or s* go stale, so the robot holds still.
 
 Time policy (one for all inputs): staleness is judged by *receive* time on the node clock (sim time
 under the stand-in); header stamps are carried through but never trusted for control.
+
+Guards after the control law (mm_coordination.safety, docs/safety.md): arm motion toward a joint
+limit stops at ``joint_limit_margin_rad``; arm motion that raises the arm Jacobian's condition
+number beyond ``singularity_cond_slow`` is slowed and halted at ``singularity_cond_halt`` (the base
+stays free); incompatible
+QoS on any of our topics is logged and reported in the status. The status names the joint, the
+condition number and the last rejected input.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 
 import numpy as np
@@ -20,6 +28,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -39,6 +48,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
+from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_number, warn_discovery
 
 PARAMS = [
     ParamSpec("method", "perceptive", "control law", choices=CONTROL_METHODS, read_only=True),
@@ -58,6 +68,16 @@ PARAMS = [
               read_only=True),
     ParamSpec("estimate_timeout_s", 0.2, "an older s* gives zero commands [s]", 0.01, 5.0, read_only=True),
     ParamSpec("status_period_s", 0.2, "status publication period [s]", 0.02, 10.0),
+    ParamSpec("joint_limit_margin_rad", 0.05, "arm motion toward a limit stops this far inside it [rad]",
+              0.001, 0.5, read_only=True),
+    ParamSpec("joint_limit_braking_s", 0.1, "time constant of the approach to the margin [s]", 0.001, 5.0,
+              read_only=True),
+    ParamSpec("singularity_cond_slow", 50.0, "arm Jacobian condition number where slowing starts [-]",
+              1.0, 1e6, read_only=True),
+    ParamSpec("singularity_cond_halt", 150.0, "condition number where motion into the singularity "
+              "stops [-]", 1.0, 1e6, read_only=True),
+    ParamSpec("singularity_horizon_s", 0.05, "look-ahead that tells whether a command raises the "
+              "condition number [s]", 0.001, 1.0, read_only=True),
 ]
 
 
@@ -85,27 +105,57 @@ class CoordinationControllerNode(Node):
         self.last: Command | None = None
         self.cycles = 0
         self.zero_cycles = 0
-        self.cmd_pub = self.create_publisher(Twist, "/cmd_vel", 10)
+        warn_discovery(self.get_logger(), os.environ)
+        lower, upper = self.model.params.arm_limits.lower, self.model.params.arm_limits.upper
+        self.limit_guard = JointLimitGuard(lower, upper, self.p["joint_limit_margin_rad"],
+                                           self.p["joint_limit_braking_s"])
+        self.singularity_guard = SingularityGuard(self.p["singularity_cond_slow"],
+                                                  self.p["singularity_cond_halt"])
+        self.limit_joints: tuple[str, ...] = ()
+        self.singularity = "ok"
+        self.condition = float("nan")
+        self.last_input_error = ""
+        self.qos_problems: dict[str, str] = {}
+        self.cmd_pub = self._publisher(Twist, "/cmd_vel")
         fmt = self.p["arm_command"]
-        self.arm_pub = (self.create_publisher(JointState, "/arm/joint_velocity_command", 10)
+        self.arm_pub = (self._publisher(JointState, "/arm/joint_velocity_command")
                         if fmt in ("joint_state", "both") else None)
         self.arm_array_pub = (
-            self.create_publisher(Float64MultiArray, "/joint_group_velocity_controller/command", 10)
+            self._publisher(Float64MultiArray, "/joint_group_velocity_controller/command")
             if fmt in ("float64_array", "both") else None
         )
         self.desired_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_desired", 10)
         self.measured_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_measured", 10)
         self.status_pub = self.create_publisher(DiagnosticArray, "/mm/status", 10)
-        self.create_subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
-        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
-        self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_reference,
-                                 LATCHED_QOS)
+        self._subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
+        self._subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
+        self._subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
+        self._subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_reference, LATCHED_QOS)
         self.create_timer(1.0 / self.p["control_rate_hz"], self.on_timer)
         self.create_timer(self.p["status_period_s"], self.publish_status)
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------ QoS incompatibility (case 14)
+    def _on_qos(self, topic: str, role: str, status) -> None:
+        policy = getattr(status.last_policy_kind, "name", str(status.last_policy_kind))
+        text = f"incompatible QoS on {topic} ({role}, policy {policy}, {status.total_count} endpoint(s))"
+        self.qos_problems[topic] = text
+        self.get_logger().error(text + ": those endpoints get no messages", throttle_duration_sec=1.0)
+
+    def _publisher(self, msg_type, topic: str):
+        events = PublisherEventCallbacks(incompatible_qos=lambda s, t=topic: self._on_qos(t, "publisher", s))
+        return self.create_publisher(msg_type, topic, 10, event_callbacks=events)
+
+    def _subscription(self, msg_type, topic: str, callback, qos) -> None:
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda s, t=topic: self._on_qos(t, "subscription", s))
+        self.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
+
+    def _input_error(self, text: str) -> None:
+        self.last_input_error = text
+        self.get_logger().error(text, throttle_duration_sec=1.0)
 
     # ---------------------------------------------------------------- inputs
     def on_plan(self, msg: Float64MultiArray) -> None:
@@ -123,7 +173,7 @@ class CoordinationControllerNode(Node):
             if not all(math.isfinite(v) for v in values):
                 raise MessageError("non-finite value")
         except (MessageError, KeyError, IndexError, ValueError) as error:
-            self.get_logger().error(f"perceptive_reference rejected: {error}", throttle_duration_sec=1.0)
+            self._input_error(f"perceptive_reference rejected: {error}")
             return
         self.estimate = Estimate(
             s_b=row["s_b"], s_a=row["s_a"], s_star=row["s_star"], reason=reason, s_end=row["s_plan_end"],
@@ -134,7 +184,7 @@ class CoordinationControllerNode(Node):
         try:
             self.state.on_joint_states(msg, self.now_s())
         except MessageError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+            self._input_error(f"rejected: {error}")
             return
         if self.p["trigger"] == "state":
             self.cycle()
@@ -143,7 +193,7 @@ class CoordinationControllerNode(Node):
         try:
             self.state.on_odom(msg, self.now_s())
         except MessageError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+            self._input_error(f"rejected: {error}")
 
     # ----------------------------------------------------------------- cycle
     def on_timer(self) -> None:
@@ -171,11 +221,45 @@ class CoordinationControllerNode(Node):
         measurement = self.state.measurement()
         estimate = self.estimate if self.p["method"] != "traditional" else None
         command = self.controller.step(plan, measurement, estimate, now, dt)
+        if measurement is not None and not command.safe_stop:
+            command = self.guard(command, measurement.base_pose, measurement.q_arm)
         self.last = command
         self.cycles += 1
         if command.safe_stop:
             self.zero_cycles += 1
         self.publish_command(command, now, measurement)
+
+    def guard(self, command: Command, base_pose: np.ndarray, q_arm: np.ndarray) -> Command:
+        """Joint-limit and singularity guards (mm_coordination.safety) on one command."""
+        verdict = self.limit_guard.apply(q_arm, command.qdot_arm)
+        self.limit_joints = tuple(self.arm_joints[i] for i in verdict.stopped)
+        qdot = verdict.qdot
+        jac = self.model.jacobian_arm_world(base_pose, q_arm)
+        cond_now = condition_number(jac)
+        cond_next = cond_now
+        if cond_now > self.singularity_guard.cond_slow:
+            ahead = q_arm + qdot * self.p["singularity_horizon_s"]
+            cond_next = condition_number(self.model.jacobian_arm_world(base_pose, ahead))
+        sing = self.singularity_guard.factor(cond_now, cond_next)
+        self.singularity, self.condition = sing.state, sing.condition
+        if not verdict.stopped and sing.scale == 1.0:
+            return command
+        # Only the arm's motion into the singularity is scaled: the base stays free to carry the arm
+        # back into its workspace (scaling the base too deadlocks a stretched arm, see docs/safety.md).
+        qdot = qdot * sing.scale
+        u_wheels = np.asarray(command.u_wheels, dtype=float)
+        # Keep the acceleration limiter consistent with what was really sent.
+        previous = getattr(self.controller, "_u_prev", None)
+        if isinstance(previous, np.ndarray) and previous.shape == (2 + qdot.size,):
+            previous[:2] = u_wheels
+            previous[2:] = qdot
+        status = command.status
+        if self.limit_joints:
+            status = "joint_limit: " + ", ".join(self.limit_joints)
+        if sing.state != "ok":
+            status = f"singularity {sing.state} (cond {sing.condition:.0f})" + (
+                f"; {status}" if self.limit_joints else "")
+        return command._replace(qdot_arm=qdot, status=status)
 
     # ---------------------------------------------------------------- output
     def publish_command(self, command: Command, now: float, measurement) -> None:
@@ -209,8 +293,14 @@ class CoordinationControllerNode(Node):
         else:
             status.level = DiagnosticStatus.WARN if command.safe_stop else DiagnosticStatus.OK
             status.message = command.status
+        if self.qos_problems:
+            status.level = DiagnosticStatus.ERROR
+            status.message = "; ".join(self.qos_problems.values())
         values = {"method": self.p["method"], "cycles": str(self.cycles), "zero_cycles": str(self.zero_cycles),
-                  "plan_samples": str(len(self.receiver.plan))}
+                  "plan_samples": str(len(self.receiver.plan)),
+                  "joint_limit": ",".join(self.limit_joints), "singularity": self.singularity,
+                  "condition_number": f"{self.condition:.1f}", "last_input_error": self.last_input_error,
+                  "qos_incompatible": "; ".join(self.qos_problems.values())}
         if command is not None:
             values.update(s_ref=f"{command.s_ref:.4f}", v=f"{command.v:.4f}", omega=f"{command.omega:.4f}",
                           saturated=str(command.saturated).lower(), status=command.status)

@@ -9,6 +9,7 @@ plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. A twist older 
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -27,6 +28,7 @@ from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
 from mm_coordination.nodes.state import MeasuredState
+from mm_coordination.safety import warn_discovery
 from mm_coordination.plan import PlanConfig, PlanGenerator
 
 PARAMS = [
@@ -40,6 +42,8 @@ PARAMS = [
     ParamSpec("gain_per_s", 5.0, "closed-loop gain of the ideal plan controller [1/s]", 0.1, 100.0,
               read_only=True),
     ParamSpec("status_period_s", 0.5, "status publication period [s]", 0.05, 10.0),
+    ParamSpec("limit_backlog", True, "bound the plan's lead over s* (false for the time-indexed "
+              "traditional method, which does not wait)", read_only=True),
 ]
 
 
@@ -49,6 +53,7 @@ class MotionPlanNode(Node):
     def __init__(self) -> None:
         super().__init__("motion_plan")
         self.p = declare_parameters(self, PARAMS)
+        warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
         self.state = MeasuredState(self.model.params.arm_joints)
         self.generator: PlanGenerator | None = None
@@ -101,7 +106,8 @@ class MotionPlanNode(Node):
             self.get_logger().error(f"perceptive_reference: {error}", throttle_duration_sec=1.0)
             return
         if self.generator is not None:
-            self.generator.set_progress(s_star)
+            if self.p["limit_backlog"]:
+                self.generator.set_progress(s_star)
 
     def world_twist(self, now: float) -> np.ndarray:
         if self.t_twist is None or now - self.t_twist > self.p["twist_timeout_s"]:
@@ -132,6 +138,8 @@ class MotionPlanNode(Node):
         if dt <= 0.0:
             return
         self.t_last_push = now
+        if not self.p["limit_backlog"]:
+            self.generator.set_progress(self.generator.plan.s_end)
         result = self.generator.push(self.world_twist(now), dt)
         self.last_reason = result.reason
         if result.reason == "backlog":

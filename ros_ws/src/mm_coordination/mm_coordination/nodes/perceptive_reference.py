@@ -8,6 +8,7 @@ and ``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -25,7 +26,9 @@ from mm_coordination.nodes.convert import MessageError, table_from_msg, table_ms
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
+from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig, SStarEstimator
+from mm_coordination.plan import SL_P_EE_W
 
 REFERENCE_TOPIC = "/mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason")
@@ -50,6 +53,7 @@ class PerceptiveReferenceNode(Node):
     def __init__(self) -> None:
         super().__init__("perceptive_reference")
         self.p = declare_parameters(self, PARAMS)
+        warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
         self.state = MeasuredState(self.model.params.arm_joints)
         self.receiver = PlanReceiver()
@@ -99,7 +103,7 @@ class PerceptiveReferenceNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def _make_estimator(self) -> SStarEstimator:
+    def _make_estimator(self, measurement) -> SStarEstimator:
         config = EstimatorConfig(
             method=METHOD_TO_ESTIMATOR[self.p["method"]],
             characteristic_length_m=self.p["characteristic_length_m"],
@@ -113,6 +117,17 @@ class PerceptiveReferenceNode(Node):
             s0 = min(self.resume_s, self.receiver.plan.s_end)
             estimator.reset(s0)
             self.get_logger().info(f"resuming from the last published s* = {s0:.4f} m")
+        elif len(self.receiver.plan) > 1:
+            # Started (or restarted) with a plan already under way and no latched s*: recompute s*
+            # from the measured outputs, once, over the whole plan (the EE sample nearest to the
+            # measured EE, ties to the largest s); later updates search a window around it.
+            pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
+            plan = self.receiver.plan
+            distance = np.linalg.norm(plan.rows[:, SL_P_EE_W] - pose.translation, axis=1)
+            best = np.flatnonzero(distance <= distance.min() + 1e-4)
+            s0 = float(plan.s[best[-1]])
+            estimator.reset(s0)
+            self.get_logger().info(f"s* recomputed from the measured EE: {s0:.4f} m")
         self.state.anchor_distance(self.receiver.plan.at(s0).d)
         return estimator
 
@@ -126,7 +141,7 @@ class PerceptiveReferenceNode(Node):
             self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)
             return
         if self.estimator is None or self.generation != self.receiver.generation:
-            self.estimator = self._make_estimator()
+            self.estimator = self._make_estimator(measurement)
             self.generation = self.receiver.generation
         pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
         estimate = self.estimator.update(

@@ -19,6 +19,9 @@ from mm_coordination.nodes.convert import MessageError, base_from_odom, joints_f
 from mm_coordination.perceptive import TravelledDistance
 
 
+MAX_ODOM_POSITION_M = 1.0e4  # m: farther odometry is a broken driver, not a robot (the laws need sane numbers)
+
+
 class MeasuredState:
     """Latest validated measurements.
 
@@ -62,6 +65,9 @@ class MeasuredState:
     def on_odom(self, msg: Odometry, now_s: float) -> None:
         """Raises MessageError on bad values or a jump (the state keeps its previous value)."""
         pose, twist = base_from_odom(msg)
+        if max(abs(pose[0]), abs(pose[1])) > MAX_ODOM_POSITION_M:
+            raise MessageError(f"odom: position ({pose[0]:.3g}, {pose[1]:.3g}) m is beyond "
+                               f"{MAX_ODOM_POSITION_M:g} m from the origin")
         if self.base_pose is not None:
             jump = math.hypot(pose[0] - self.base_pose[0], pose[1] - self.base_pose[1])
             if jump > self.max_odom_jump_m:

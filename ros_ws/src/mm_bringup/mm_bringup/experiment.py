@@ -1,0 +1,70 @@
+"""``mm experiment``: run a scenario with one control method, record it and score it.
+
+``--runner graph`` (default) runs the real node graph on the PyBullet stand-in and records
+``DIR/bag``; the run is then scored from the bag alone. ``--runner inprocess`` runs the same core
+and the same stand-in without DDS: fast and deterministic, for sweeps. Both write ``DIR/run.json``,
+``DIR/metrics.json``, the run log and the plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from mm_bringup.analysis import write_run
+from mm_bringup.runlog import RunLog
+from mm_bringup.scenario import ScenarioError, load_scenario
+
+METHODS = ("perceptive", "perceptive_paper", "traditional")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", required=True, help="scenario name (scenarios/*.yaml) or YAML file")
+    parser.add_argument("--method", choices=METHODS, default="perceptive", help="control method")
+    parser.add_argument("--out", type=Path, required=True, help="output directory (its bag/ must not exist)")
+    parser.add_argument("--runner", choices=("graph", "inprocess"), default="graph")
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
+                        help="graph runner: stand-in speed (1.0 = hardware-like)")
+
+
+def run_experiment(scenario_name: str, method: str, out: Path, runner: str = "graph",
+                   real_time_factor: float = 1.0, progress=print) -> RunLog:
+    """Run and score one experiment; returns its run log (also written to ``out``)."""
+    scenario = load_scenario(scenario_name)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    if runner == "inprocess":
+        from mm_bringup.inprocess import run_inprocess
+
+        log = run_inprocess(scenario, method)
+        (out / "run.json").write_text(json.dumps(
+            {"scenario": scenario.name, "method": method, "runner": "inprocess",
+             "duration_s": scenario.duration_s}, indent=2))
+        write_run(log, out)
+    else:
+        from mm_bringup.graph_runner import GraphRun, run_graph
+
+        events = scenario.events_yaml(out / "events.yaml")
+        run = GraphRun(scenario=scenario.name, method=method, duration_s=scenario.duration_s,
+                       overrides=scenario.node_parameters(method, events), real_time_factor=real_time_factor)
+        log = run_graph(run, out, progress=progress)
+    progress(f"{scenario.name} / {method} ({runner}) done in {time.monotonic() - started:.0f} s wall -> {out}")
+    return log
+
+
+def run(args: argparse.Namespace) -> int:
+    from mm_bringup.graph_runner import GraphRunError
+
+    try:
+        log = run_experiment(args.scenario, args.method, args.out, args.runner, args.real_time_factor,
+                             progress=lambda text: print(f"mm experiment: {text}", flush=True))
+    except (ScenarioError, GraphRunError) as error:
+        print(f"mm experiment: {error}", file=sys.stderr)
+        return 2
+    metrics = json.loads((args.out / "metrics.json").read_text())
+    print(f"mm experiment: RMS contour {1000 * metrics['rms_contour_error_m']:.2f} mm, "
+          f"completion {metrics['completion_time_s']} s, {log.n_samples} samples")
+    return 0

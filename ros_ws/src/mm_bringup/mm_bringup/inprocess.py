@@ -1,0 +1,343 @@
+"""In-process experiment runner: the graph's cores and the PyBullet stand-in in one loop, no DDS.
+
+:func:`run_inprocess` runs a :class:`~mm_bringup.scenario.Scenario` with one control method and
+returns the :class:`~mm_bringup.runlog.RunLog` (write it with ``analysis.write_run``). It mirrors
+``config/graph_sim.yaml`` node by node, with the same classes and the same rates, in sim time:
+
+==========================  ============================================================  ==========
+graph node                  here                                                          rate
+==========================  ============================================================  ==========
+joy_player                  ``Scenario.joy_stream()`` (profile time 0 = sim time 0)       joy rate_hz
+spaceball_teleop            ``TeleopFilter.update`` per Joy message, ``tick`` on a timer  50 Hz
+motion_plan                 ``PlanGenerator.push(twist, dt)`` on a timer; the plan starts  50 Hz
+                            at the first tick, at the measured (odometry) robot state; a
+                            twist older than ``twist_timeout_s`` counts as zero;
+                            ``set_progress(s*)`` from the estimator
+perceptive_reference        ``SStarEstimator.update`` on odometry + joints; d integrated    100 Hz
+                            from odometry poses, yaw unwrapped (also for ``traditional``:
+                            in the graph it bounds the plan's backlog for every method)
+coordination_controller     ``make_controller(method).step`` once per state message        state rate
+pybullet_sim                ``PyBulletBackend``: 1 kHz physics, 200 Hz actuators, state     100 Hz
+                            published at ``state_rate_hz``, events from the schedule
+==========================  ============================================================  ==========
+
+Differences from the graph, on purpose: messages have no transport latency (within one instant the
+order is state → Joy → teleop → plan → estimate → control → command), and the command watchdogs
+of the stand-in never fire because every command is fresh. The measured base is the wheel
+odometry, never the ground truth; the log's measured EE pose is the FK of the *true* base pose
+and the measured arm joints (what ``mm analyze`` computes from a bag).
+
+All processes run on the actuator grid (5 ms by default): a process with a period that is not a
+multiple of it runs at the first actuator instant at or after its due time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mm_bringup.runlog import RunLog
+from mm_bringup.scenario import Scenario, ScenarioError
+from mm_coordination.control import CONTROL_METHODS, Measurement, make_controller
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.path import quat_from_matrix
+from mm_coordination.perceptive import EstimatorConfig, SStarEstimator, TravelledDistance
+from mm_coordination.plan import COL_S, COL_T, SL_P_EE_W, SL_QUAT_EE_W, PlanGenerator
+from mm_coordination.teleop import TeleopFilter
+from mm_sim_bridge.backend import Backend, SimState
+from mm_sim_bridge.events import Event
+
+__all__ = ["BASE_MEASUREMENTS", "ESTIMATOR_RATE_HZ", "ProgressCallback", "run_inprocess"]
+
+#: What the nodes measure the base by: wheel odometry (the graph) or the true pose (diagnostic).
+BASE_MEASUREMENTS = ("odometry", "ground_truth")
+#: perceptive_reference's rate in the graph [Hz].
+ESTIMATOR_RATE_HZ = 100.0
+#: Estimator definition of s_a per control method (as perceptive_reference maps it).
+_ESTIMATOR_METHOD = {"traditional": "compensated", "perceptive": "compensated", "perceptive_paper": "paper"}
+_EPS_S = 1e-9  # s, tolerance of "due" comparisons on the actuator grid
+
+#: ``progress(t_sim [s], duration [s])``, called about once per simulated second.
+ProgressCallback = Callable[[float, float], None]
+
+
+class _Periodic:
+    """A timer on sim time: due at t0, t0 + period, ... (never catching up more than once)."""
+
+    def __init__(self, period_s: float, t0: float = 0.0) -> None:
+        self.period_s = float(period_s)
+        self.next_s = float(t0)
+
+    def due(self, t: float) -> bool:
+        if t + _EPS_S < self.next_s:
+            return False
+        self.next_s += self.period_s
+        if self.next_s <= t + _EPS_S:  # fell behind (period shorter than the grid): skip ahead
+            self.next_s = t + self.period_s
+        return True
+
+
+class _OdometryState:
+    """The nodes' view of the base: odometry pose with unwrapped yaw, travelled distance d."""
+
+    def __init__(self, source: str = "odometry") -> None:
+        self.source = source
+        self.base_pose: np.ndarray | None = None
+        self.base_velocity = np.zeros(2)
+        self.q_arm: np.ndarray | None = None
+        self.t: float | None = None
+        self.distance = TravelledDistance()
+
+    def update(self, state: SimState) -> None:
+        if self.source == "odometry":
+            o = state.odometry
+            pose = np.array([float(o.x_m), float(o.y_m), float(o.yaw_rad)])
+            velocity = (float(o.v_mps), float(o.omega_radps))
+        else:  # ground truth (a diagnostic: what perfect base sensing would give)
+            pose = np.array(state.pose_base_in_world, dtype=float)
+            velocity = (float(state.linear_velocity_base_in_base[0]), float(state.angular_velocity_base_in_base[2]))
+        if self.base_pose is not None:
+            previous = float(self.base_pose[2])
+            pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
+        self.base_pose = pose
+        self.base_velocity = np.array(velocity)
+        self.q_arm = np.asarray(state.q_arm_rad, dtype=float).copy()
+        self.t = float(state.time_s)
+        self.distance.update_from_pose(pose)
+
+    def measurement(self) -> Measurement:
+        assert self.base_pose is not None and self.q_arm is not None and self.t is not None
+        return Measurement(self.t, self.base_pose.copy(), self.base_velocity.copy(), self.distance.d,
+                           self.q_arm.copy())
+
+
+def _apply_event(backend: Backend, event: Event) -> None:
+    """Fire one event on a backend that has no schedule of its own (e.g. the mock)."""
+    if event.action in ("block_base", "unblock_base"):
+        backend.block_base(event.action == "block_base")
+    elif event.action in ("block_arm", "unblock_arm"):
+        backend.block_arm(event.action == "block_arm")
+    elif hasattr(backend, "apply_event"):
+        backend.apply_event(event)  # type: ignore[attr-defined]
+    else:
+        raise ScenarioError(f"event {event.action!r} is not supported by {type(backend).__name__}")
+
+
+def _true_base_pose(state: SimState, previous_yaw: float | None) -> np.ndarray:
+    x, y, yaw = state.pose_base_in_world
+    if previous_yaw is not None:
+        yaw = previous_yaw + math.remainder(yaw - previous_yaw, 2.0 * math.pi)
+    return np.array([x, y, yaw])
+
+
+def run_inprocess(
+    scenario: Scenario,
+    method: str,
+    *,
+    backend: Backend | None = None,
+    progress: ProgressCallback | None = None,
+    model: WholeBodyModel | None = None,
+    base_measurement: str = "ground_truth",
+) -> RunLog:
+    """Run one scenario with one control method in process, on the PyBullet stand-in.
+
+    Args:
+        scenario: The case (see :mod:`mm_bringup.scenario`).
+        method: ``traditional``, ``perceptive`` or ``perceptive_paper``.
+        backend: A stand-in to use instead of a fresh ``PyBulletBackend(scenario.sim_config())``;
+            the caller owns it (it is reset to the scenario's initial state, not closed) and is
+            responsible for its configuration. Its event schedule is replaced by the scenario's
+            (a backend without a ``schedule`` attribute gets the events fired by the runner).
+        progress: Called as ``progress(t_sim, duration_s)`` about once per simulated second.
+        model: The controller's kinematic model (the description's when None).
+        base_measurement: ``"ground_truth"`` (default, as config/graph_sim.yaml: the nodes measure
+            the base through /ground_truth/odom, standing for an external localization) or
+            ``"odometry"`` (wheel odometry, which drifts under skid-steer slip and keeps counting
+            while the wheels spin against an obstacle).
+
+    Returns:
+        The run log on the sim clock (t from 0 to duration_s, state rate), with the plan's EE path
+        as the reference, the scenario's blocked intervals and metadata scenario/method.
+
+    Raises:
+        ValueError: unknown method.
+        ScenarioError: an event the given backend cannot perform.
+    """
+    if method not in CONTROL_METHODS:
+        raise ValueError(f"unknown control method {method!r}; expected one of {CONTROL_METHODS}")
+    if base_measurement not in BASE_MEASUREMENTS:
+        raise ValueError(f"base_measurement must be one of {BASE_MEASUREMENTS}, got {base_measurement!r}")
+    model = model if model is not None else WholeBodyModel()
+    owned = backend is None
+    schedule = scenario.event_schedule()
+    if backend is None:
+        from mm_sim_bridge.pybullet_backend import PyBulletBackend
+
+        backend = PyBulletBackend(scenario.sim_config(), schedule=schedule)
+        fire_events = False
+    elif hasattr(backend, "schedule"):
+        backend.schedule = schedule  # type: ignore[attr-defined]
+        fire_events = False
+    else:
+        fire_events = True
+    try:
+        return _run(scenario, method, backend, model, progress, schedule if fire_events else None,
+                    base_measurement)
+    finally:
+        if owned:
+            backend.close()
+
+
+def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyModel,
+         progress: ProgressCallback | None, events: Any, base_measurement: str) -> RunLog:
+    backend.reset(scenario.initial_base_pose, list(scenario.initial_arm_q))
+    dt_act = backend.config.actuator_dt_s
+    n_steps = int(math.floor(scenario.duration_s / dt_act + 1e-9))
+
+    # nodes
+    teleop = TeleopFilter(scenario.teleop_config())
+    joy = iter(scenario.joy_stream())
+    next_joy = next(joy, None)
+    teleop_timer = _Periodic(1.0 / scenario.teleop_rate_hz())
+    plan_timer = _Periodic(1.0 / float(scenario.plan_value("rate_hz")))
+    twist_timeout = float(scenario.plan_value("twist_timeout_s"))
+    state_timer = _Periodic(1.0 / float(scenario.sim_value("state_rate_hz")))
+    estimator_timer = _Periodic(1.0 / ESTIMATOR_RATE_HZ)
+    plan_config = scenario.plan_config()
+    estimator_config = EstimatorConfig(method=_ESTIMATOR_METHOD[method],
+                                       characteristic_length_m=plan_config.characteristic_length_m)
+    controller = make_controller(method, model, scenario.controller_config())
+    mount = model.pose_arm_base_in_base
+    mount_pair = (mount.rotation.copy(), mount.translation.copy())
+    control_period = 1.0 / float(scenario.controller_value("control_rate_hz"))
+
+    odom = _OdometryState(base_measurement)
+    generator: PlanGenerator | None = None
+    estimator: SStarEstimator | None = None
+    estimate = None
+    twist = np.zeros(6)
+    t_twist: float | None = None
+    t_last_push: float | None = None
+    t_last_cycle: float | None = None
+    perceptive = method != "traditional"
+
+    rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca", "ss", "sb", "sa")}
+    nan7 = np.full(7, np.nan)
+    yaw_true: float | None = None
+    next_report = 1.0  # s
+
+    for k in range(n_steps + 1):
+        t = k * dt_act
+        if events is not None:
+            for event in events.due(t):
+                _apply_event(backend, event)
+        # pybullet_sim publishes the state
+        published = state_timer.due(t)
+        state: SimState | None = None
+        if published:
+            state = backend.state()
+            odom.update(state)
+        # joy_player -> spaceball_teleop
+        while next_joy is not None and next_joy[0] <= t + _EPS_S:
+            teleop.update(next_joy[1], next_joy[2], t)
+            next_joy = next(joy, None)
+        if teleop_timer.due(t):
+            twist = teleop.tick(t).twist
+            t_twist = t
+        # motion_plan
+        if plan_timer.due(t) and odom.base_pose is not None:
+            if generator is None:
+                generator = PlanGenerator(model, plan_config, base_pose=odom.base_pose, q_arm=odom.q_arm,
+                                          t0=t, d0=0.0)
+                t_last_push = t
+            dt_push = t - t_last_push
+            if dt_push > 0.0:
+                t_last_push = t
+                fresh = t_twist is not None and t - t_twist <= twist_timeout
+                if not perceptive:  # the time-indexed baseline does not wait: no backlog bound
+                    generator.set_progress(generator.plan.s_end)
+                generator.push(twist if fresh else np.zeros(6), dt_push)
+        # perceptive_reference
+        if estimator_timer.due(t) and generator is not None and odom.base_pose is not None:
+            if estimator is None:
+                estimator = SStarEstimator(generator.plan, estimator_config, mount_pair)
+                odom.distance.d = float(generator.plan.at(0.0).d)  # anchor: measured d on the plan's origin
+            meas = odom.measurement()
+            pose = model.ee_pose_in_world(meas.base_pose, meas.q_arm)
+            estimate = estimator.update((meas.d, float(meas.base_pose[2])), pose, meas.q_arm, t=t,
+                                        base_pose=meas.base_pose)
+            if perceptive:  # the time-indexed baseline does not wait: its plan is not bounded by s*
+                generator.set_progress(estimate.s_star)
+        # coordination_controller: one cycle per state message
+        if published and generator is not None:
+            assert state is not None
+            dt_cycle = t - t_last_cycle if t_last_cycle is not None else control_period
+            if dt_cycle > 0.0:
+                t_last_cycle = t
+                command = controller.step(generator.plan, odom.measurement(), estimate if perceptive else None,
+                                          t, dt_cycle)
+                backend.set_base_velocity(float(command.v), float(command.omega))
+                backend.set_arm_velocities(command.qdot_arm)
+            else:
+                command = None
+        else:
+            command = None
+        # record (at the state instants)
+        if published:
+            assert state is not None
+            base_true = _true_base_pose(state, yaw_true)
+            yaw_true = float(base_true[2])
+            q = np.asarray(state.q_arm_rad, dtype=float)
+            pose_true = model.ee_pose_in_world(base_true, q)
+            rec["t"].append(t)
+            rec["ee"].append(np.concatenate([pose_true.translation, quat_from_matrix(pose_true.rotation)]))
+            rec["base"].append(base_true)
+            rec["q"].append(q.copy())
+            if command is not None and not command.safe_stop:
+                rec["ee_d"].append(np.concatenate([command.p_ee_desired_in_world, command.quat_ee_desired_in_world]))
+            else:
+                rec["ee_d"].append(nan7)
+            if command is not None:
+                rec["cb"].append((float(command.v), float(command.omega)))
+                rec["ca"].append(np.asarray(command.qdot_arm, dtype=float).copy())
+            else:
+                rec["cb"].append((0.0, 0.0))
+                rec["ca"].append(np.zeros(7))
+            if perceptive and estimate is not None:
+                rec["ss"].append(estimate.s_star)
+                rec["sb"].append(estimate.s_b)
+                rec["sa"].append(estimate.s_a)
+            else:
+                rec["ss"].append(math.nan)
+                rec["sb"].append(math.nan)
+                rec["sa"].append(math.nan)
+        if progress is not None and t + _EPS_S >= next_report:
+            progress(t, scenario.duration_s)
+            next_report += 1.0
+        if k < n_steps:
+            backend.step(n_steps=1)
+
+    if generator is None or len(generator.plan) < 2:
+        raise ScenarioError(f"{scenario.where}: the run produced no reference path (no operator motion?)")
+    rows = generator.plan.to_rows()
+    return RunLog(
+        t=np.array(rec["t"]),
+        ee_pose_measured=np.array(rec["ee"]),
+        base_pose=np.array(rec["base"]),
+        q_arm=np.array(rec["q"]),
+        ref_s=rows[:, COL_S],
+        ref_t=rows[:, COL_T],
+        ref_pose=np.concatenate([rows[:, SL_P_EE_W], rows[:, SL_QUAT_EE_W]], axis=1),
+        ee_pose_desired=np.array(rec["ee_d"]),
+        cmd_base=np.array(rec["cb"]),
+        cmd_arm=np.array(rec["ca"]),
+        s_star=np.array(rec["ss"]),
+        s_b=np.array(rec["sb"]),
+        s_a=np.array(rec["sa"]),
+        blocked_intervals=scenario.blocked_intervals(),
+        scenario=scenario.name,
+        method=method,
+    )

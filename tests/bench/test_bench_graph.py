@@ -1,0 +1,46 @@
+"""Smoke test of the graph benchmark: a quick run returns every figure, finite (no speed asserted)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mm_bringup import bench_graph
+
+KEYS = ("graph_latency_ms_p50", "graph_latency_ms_p99", "graph_missed_cycles_pct", "graph_late_cycles_pct",
+        "graph_send_jitter_ms_p99", "graph_controller_cpu_pct", "graph_state_to_cycle_ms_p50",
+        "graph_cycle_to_received_ms_p50")
+
+
+def test_quick_run_returns_finite_figures() -> None:
+    figures = bench_graph.run(quick=True)
+    for key in KEYS:
+        assert key in figures, key
+        assert math.isfinite(figures[key]), (key, figures[key])
+    assert figures["graph_states_sent"] > 0
+    assert figures["graph_commands_matched"] > 0  # the echo identified commands
+    assert figures["graph_unidentified_echoes"] == 0
+    assert figures["graph_latency_ms_p50"] <= figures["graph_latency_ms_p99"]
+    assert 0.0 <= figures["graph_missed_cycles_pct"] <= figures["graph_late_cycles_pct"] <= 100.0
+    assert figures["graph_controller_exit_code"] == 0
+
+
+def test_bad_configuration_is_refused() -> None:
+    with pytest.raises(bench_graph.BenchGraphError, match="state_rate_hz"):
+        bench_graph.BenchGraphConfig(state_rate_hz=0.0)
+    with pytest.raises(bench_graph.BenchGraphError, match="executor"):
+        bench_graph.BenchGraphConfig(executor="fast")
+
+
+def test_echo_table_separates_configurations() -> None:
+    """The arm configurations give EE positions far apart compared with the matching tolerance."""
+    from mm_coordination.model import WholeBodyModel
+
+    import numpy as np
+
+    model = WholeBodyModel()
+    q, ee = bench_graph._arm_configurations(model, 50, 1e-4)
+    assert q.shape == (50, 7) and ee.shape == (50, 3)
+    spacing = np.linalg.norm(np.diff(ee, axis=0), axis=1)
+    assert spacing.min() > 1e-6  # m; the benchmark matches within spacing / 100
