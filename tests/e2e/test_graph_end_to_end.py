@@ -1,0 +1,49 @@
+"""End to end through the real node graph on the stand-in: a straight-line Joy profile moves the EE
+along the commanded line with both method families, and the recorded bag holds every graph topic
+and opens with both rosbags and the independent mcap reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from mm_bringup.bagread import read_bag
+from mm_bringup.experiment import run_experiment
+from mm_bringup.metrics import compute_metrics
+
+GRAPH_TOPICS = {"/spacenav/joy", "/mm/ee_twist_desired", "/cmd_vel", "/arm/joint_velocity_command",
+                "/joint_states", "/odom", "/ground_truth/odom", "/clock", "/mm/plan",
+                "/mm/perceptive_reference", "/mm/ee_pose_desired", "/mm/ee_pose_measured", "/mm/status"}
+
+
+@pytest.fixture(scope="module", params=["perceptive", "traditional"])
+def run(request, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path, dict]:
+    out = tmp_path_factory.mktemp(request.param)
+    run_experiment("tiny_straight_line", request.param, out, runner="graph", progress=lambda _: None)
+    return request.param, out, compute_metrics(read_bag(out / "bag"))
+
+
+def test_ee_moves_along_the_commanded_line(run: tuple[str, Path, dict]) -> None:
+    method, out, metrics = run
+    assert metrics["path_length_s"] > 0.1, metrics  # the operator's line was planned (m)
+    assert metrics["final_path_progress"] > 0.8, metrics
+    assert metrics["max_contour_error_m"] < 0.02, metrics  # within 2 cm of the line all along
+    log = read_bag(out / "bag")
+    travel = log.ee_pose_measured[-1, :3] - log.ee_pose_measured[0, :3]
+    assert travel[1] > 0.1 and abs(travel[0]) < 0.03 and abs(travel[2]) < 0.03, travel  # along +y
+
+
+def test_bag_holds_every_graph_topic_and_reads_with_mcap(run: tuple[str, Path, dict]) -> None:
+    _, out, _ = run
+    files = sorted((out / "bag").glob("*.mcap"))
+    assert files and (out / "bag" / "metadata.yaml").is_file()
+    counts: dict[str, int] = {}
+    with open(files[0], "rb") as stream:
+        for _schema, channel, _message in make_reader(stream).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    missing = GRAPH_TOPICS - set(counts)
+    assert not missing, f"topics missing from the bag: {sorted(missing)}"
+    assert counts["/joint_states"] > 100 and np.isfinite(counts["/cmd_vel"])
