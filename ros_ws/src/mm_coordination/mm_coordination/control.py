@@ -430,9 +430,12 @@ class PerceptiveController(Controller):
 
     def _solve_arm(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         cfg = self.config.arm_resolver
-        if cfg.method == "dls" and cfg.weights is None:
-            return dls_solve(cfg, jacobian, twist, u0)
-        return self._resolver.solve(jacobian, twist, u0)
+        try:
+            if cfg.method == "dls" and cfg.weights is None:
+                return dls_solve(cfg, jacobian, twist, u0)
+            return self._resolver.solve(jacobian, twist, u0)
+        except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
+            return np.zeros(jacobian.shape[1])
 
     def _advance(self, plan: Plan, s_star: float, dt: float) -> tuple[float, float, str, int]:
         """Move s_ref; returns (s_ref, s_ref_dot, status, plan segment of the previous s_ref)."""
