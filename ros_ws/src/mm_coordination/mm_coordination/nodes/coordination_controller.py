@@ -72,9 +72,9 @@ PARAMS = [
               0.001, 0.5, read_only=True),
     ParamSpec("joint_limit_braking_s", 0.1, "time constant of the approach to the margin [s]", 0.001, 5.0,
               read_only=True),
-    ParamSpec("singularity_cond_slow", 50.0, "arm Jacobian condition number where slowing starts [-]",
+    ParamSpec("singularity_cond_slow", 1000.0, "arm Jacobian condition number where slowing starts [-]",
               1.0, 1e6, read_only=True),
-    ParamSpec("singularity_cond_halt", 150.0, "condition number where motion into the singularity "
+    ParamSpec("singularity_cond_halt", 3000.0, "condition number where motion into the singularity "
               "stops [-]", 1.0, 1e6, read_only=True),
     ParamSpec("singularity_horizon_s", 0.05, "look-ahead that tells whether a command raises the "
               "condition number [s]", 0.001, 1.0, read_only=True),
