@@ -19,6 +19,8 @@ graph:
       executable: pybullet_sim
       module: mm_sim_bridge.node
       required: true          # no robot, no graph
+      parameters:
+        status_rate_hz: 20.0  # Hz (wall): /sim/status carries the obstacle state the analysis reads
     - name: spaceball_teleop
       package: mm_coordination
       executable: spaceball_teleop

@@ -1,0 +1,48 @@
+"""E1 through the real graph and in process: the two runners agree within stated tolerances, and
+re-analysing the graph run's bag reproduces the metrics the run wrote."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mm_bringup.cli import main as mm
+from mm_bringup.experiment import run_experiment
+from mm_bringup.metrics import compute_metrics
+
+SCENARIO = "e1_straight_line_obstacle"
+# Stated tolerances, from measured runs (graph 12.7 mm vs in process 9.0 mm RMS contour on E1):
+# the graph adds DDS latency and its own scheduling on two shared cores.
+CONTOUR_RMS_TOL_M = 0.010
+PROGRESS_TOL = 0.05
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    out = tmp_path_factory.mktemp("agreement")
+    graph = run_experiment(SCENARIO, "perceptive", out / "graph", runner="graph", progress=lambda _: None)
+    inproc = run_experiment(SCENARIO, "perceptive", out / "inprocess", runner="inprocess", progress=lambda _: None)
+    return {"dir": out, "graph": compute_metrics(graph), "inprocess": compute_metrics(inproc)}
+
+
+def test_graph_and_inprocess_agree_on_e1(runs: dict) -> None:
+    g, i = runs["graph"], runs["inprocess"]
+    assert abs(g["final_path_progress"] - i["final_path_progress"]) <= PROGRESS_TOL, (g, i)
+    assert abs(g["rms_contour_error_m"] - i["rms_contour_error_m"]) <= CONTOUR_RMS_TOL_M, (g, i)
+    (gb,), (ib,) = g["blocked_intervals"], i["blocked_intervals"]
+    assert gb["subsystem"] == ib["subsystem"] == "base"
+    for block in (gb, ib):  # while the base is blocked the EE error does not grow (1 mm)
+        assert block["error_growth_m"] is not None and block["error_growth_m"] <= 1e-3, block
+
+
+def test_analysis_of_the_bag_reproduces_the_run_metrics(runs: dict) -> None:
+    run_dir: Path = runs["dir"] / "graph"
+    written = json.loads((run_dir / "metrics.json").read_text())
+    assert mm(["analyze", str(run_dir / "bag"), "--out", str(runs["dir"] / "reanalysed"), "--no-plots"]) == 0
+    again = json.loads((runs["dir"] / "reanalysed" / "metrics.json").read_text())
+    for key in ("rms_contour_error_m", "max_contour_error_m", "rms_time_error_m", "rms_yaw_error_rad",
+                "final_path_progress", "max_cmd_linear_mps", "max_cmd_joint_radps"):
+        assert again[key] == pytest.approx(written[key], rel=1e-9, abs=1e-12), key
+    assert again["scenario"] == SCENARIO and again["method"] == "perceptive"
