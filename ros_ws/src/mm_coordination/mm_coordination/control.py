@@ -472,9 +472,9 @@ class PerceptiveController(Controller):
         if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
             return self._zero("no_estimate", self._s_ref or 0.0)
         assert measurement is not None
-        if not (np.all(np.isfinite(measurement.base_pose)) and np.all(np.isfinite(measurement.q_arm))
-                and np.all(np.isfinite(measurement.base_velocity)) and math.isfinite(measurement.d)
-                and math.isfinite(estimate.s_star)):
+        # One finiteness check for every input (a NaN or inf anywhere makes the sum non-finite).
+        if not math.isfinite(float(measurement.base_pose.sum()) + float(measurement.q_arm.sum())
+                             + float(measurement.base_velocity.sum()) + measurement.d + estimate.s_star):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
         s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
@@ -520,8 +520,9 @@ class PerceptiveController(Controller):
             band = JOINT_LIMIT_BAND_RAD
             low = q - model.arm_lower
             high = model.arm_upper - q
-            push = np.clip((band - low) / band, 0.0, 1.0) - np.clip((band - high) / band, 0.0, 1.0)
-            u0 += cfg.arm_resolver.joint_limit_gain * push
+            if low.min() < band or high.min() < band:  # usually every joint is clear of the band
+                push = np.clip((band - low) / band, 0.0, 1.0) - np.clip((band - high) / band, 0.0, 1.0)
+                u0 += cfg.arm_resolver.joint_limit_gain * push
         k_a = cfg.gain_ee_per_s
         if self.compensate:
             twist = row[SL_TWIST_EE_W] * scale

@@ -263,11 +263,11 @@ class CoordinationControllerNode(Node):
 
     # ---------------------------------------------------------------- output
     def publish_command(self, command: Command, now: float, measurement) -> None:
+        self.publish_arm(command.qdot_arm, now)  # the fast subsystem first: lowest latency
         twist = Twist()
         twist.linear.x = float(command.v)
         twist.angular.z = float(command.omega)
         self.cmd_pub.publish(twist)
-        self.publish_arm(command.qdot_arm, now)
         if not command.safe_stop:
             self.desired_pub.publish(pose_msg(command.p_ee_desired_in_world, command.quat_ee_desired_in_world,
                                               "odom", now))
