@@ -31,15 +31,8 @@ COMPLETION_SLACK_S = 1.5
 TOLERANCE = 1.05  # 5 % on the contour-error ratios (numerical noise of the physics), stated here
 
 # Misses measured on the stand-in (in process, base measured through ground truth as in the graph):
-E1_CONTOUR = ("E1 perceptive RMS contour ~9.0 mm vs traditional ~7.9 mm (ratio ~1.15, target 0.3): at "
-              "the end of the line the arm reaches joint 6's limit (1.96 rad) around the base's actual "
-              "pose and the EE overshoots the path end by ~2 cm; during the line itself it stays ~1-7 mm "
-              "(max 25 mm vs traditional's 44 mm)")
 E1_REST = ("E1 perceptive: both subsystems at rest ~0.9-1.0 s after the base hits the wall, not 0.5 s: "
            "the heavy base (0.6 s lag) decelerates against the wall and rebounds before it rests")
-E1_COMPLETION = ("E1: perceptive completes at ~21.6 s vs traditional ~16.8 s + 1.5 s blocked + 1.5 s "
-                 "slack = 19.8 s: the governed reference waits for the slow-starting base, and the end "
-                 "overshoot (joint-6 limit) delays the final 1 cm")
 
 
 def _metrics(name: str) -> dict[str, dict]:
@@ -77,7 +70,6 @@ def _assert_moving(metrics: dict) -> None:
     assert metrics["final_path_progress"] >= 0.9, f"final_path_progress {metrics['final_path_progress']:.3f}"
 
 
-@pytest.mark.xfail(strict=True, reason=E1_CONTOUR)
 def test_e1_contour_ratio(e1: dict) -> None:
     _assert_moving(e1["perceptive"])
     ratio = e1["perceptive"]["rms_contour_error_m"] / e1["traditional"]["rms_contour_error_m"]
@@ -102,7 +94,6 @@ def test_e1_resume_latency(e1: dict) -> None:
     assert block["resume_latency_s"] is not None and block["resume_latency_s"] <= RESUME_LATENCY_MAX_S
 
 
-@pytest.mark.xfail(strict=True, reason=E1_COMPLETION)
 def test_e1_completion_time(e1: dict) -> None:
     p, t = e1["perceptive"]["completion_time_s"], e1["traditional"]["completion_time_s"]
     assert p is not None and t is not None

@@ -157,7 +157,7 @@ class ControllerConfig:
     gain_ee_per_s: float = 5.0
     gain_base_per_s: float = 2.0
     base_pose_tracking: bool = True
-    gain_base_lateral_per_m2: float = 4.0
+    gain_base_lateral_per_m2: float = 16.0
     gain_arm_nullspace_per_s: float = 1.0
     lead_max_s: float = 0.03
     lead_ramp_s: float = 0.01
