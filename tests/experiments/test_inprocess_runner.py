@@ -67,10 +67,10 @@ def test_progress_callback_and_unknown_method(tiny: Scenario) -> None:
     with pytest.raises(ValueError, match="base_measurement"):
         run_inprocess(tiny, "perceptive", base_measurement="gps")
     calls: list[tuple[float, float]] = []
-    short = Scenario(name="short", duration_s=2.0, joy=tiny.joy, sim=tiny.sim,
-                     events=(Event(1.0, "block_base"), Event(1.5, "unblock_base")))
+    short = Scenario(name="short", duration_s=3.0, joy=tiny.joy, sim=tiny.sim,  # tiny's Joy starts at 2 s
+                     events=(Event(2.2, "block_base"), Event(2.6, "unblock_base")))
     backend = MockBackend()
     log = run_inprocess(short, "perceptive", backend=backend, progress=lambda t, d: calls.append((t, d)))
-    assert [round(t, 6) for t, _ in calls] == [1.0, 2.0] and all(d == 2.0 for _, d in calls)
-    assert [(b.start_s, b.end_s, b.subsystem) for b in log.blocked_intervals] == [(1.0, 1.5, "base")]
+    assert [round(t, 6) for t, _ in calls] == [1.0, 2.0, 3.0] and all(d == 3.0 for _, d in calls)
+    assert [(b.start_s, b.end_s, b.subsystem) for b in log.blocked_intervals] == [(2.2, 2.6, "base")]
     assert not backend.base_blocked  # the runner fired both events on a backend without a schedule
