@@ -24,12 +24,10 @@ import os
 import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -37,6 +35,7 @@ from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.control import CONTROL_METHODS, Command, ControllerConfig, make_controller
 from mm_coordination.model import WholeBodyModel
+from mm_coordination.nodes.lifecycle import spin_node
 from mm_coordination.nodes.convert import (
     MessageError,
     joint_velocity_msg,
@@ -313,22 +312,8 @@ class CoordinationControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = CoordinationControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            try:
-                node.publish_zero()  # leave the robot commanded still
-            except Exception:  # noqa: BLE001 - shutdown path, the context may already be gone
-                pass
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # On exit, leave the robot commanded still.
+    return spin_node(CoordinationControllerNode, args, on_exit=lambda node: node.publish_zero())
 
 
 if __name__ == "__main__":
