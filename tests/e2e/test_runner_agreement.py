@@ -13,8 +13,9 @@ from mm_bringup.experiment import run_experiment
 from mm_bringup.metrics import compute_metrics
 
 SCENARIO = "e1_straight_line_obstacle"
-# Stated tolerances, from measured runs (graph 12.7 mm vs in process 9.0 mm RMS contour on E1):
-# the graph adds DDS latency and its own scheduling on two shared cores.
+# Stated tolerances, from measured runs (graph 2.0 mm vs in process 2.1 mm RMS contour on E1, both on
+# the scenario's timeline since the stand-in holds sim time until every node listens): the graph
+# adds DDS latency and its own scheduling on two shared cores.
 CONTOUR_RMS_TOL_M = 0.010
 PROGRESS_TOL = 0.05
 

@@ -31,8 +31,11 @@ COMPLETION_SLACK_S = 1.5
 TOLERANCE = 1.05  # 5 % on the contour-error ratios (numerical noise of the physics), stated here
 
 # Misses measured on the stand-in (in process, base measured through ground truth as in the graph):
-E1_REST = ("E1 perceptive: both subsystems at rest ~0.9-1.0 s after the base hits the wall, not 0.5 s: "
-           "the heavy base (0.6 s lag) decelerates against the wall and rebounds before it rests")
+E1_REST = ("E1 perceptive: both subsystems at rest ~0.53 s after the block, not 0.5 s. The wall stops the "
+           "base within ~0.08 s; the rest is the arm: the governor still lets s_ref run up to lead_max_s "
+           "(0.03 m of s) ahead of the stalled s*, so the arm alone carries the EE for ~0.2 s and then "
+           "settles at the EE gain (5/s). A lead of 0.02 m rests in 0.35 s but makes E2 finish 2.3 s "
+           "after the baseline (target 1.5 s): docs/coordination.md")
 
 
 def _metrics(name: str) -> dict[str, dict]:

@@ -1,8 +1,9 @@
 """Run one experiment through the real node graph on the PyBullet stand-in, recorded to a bag.
 
 Order matters for a fair start: the recorder and every node except the stand-in come up first, all
-on sim time and therefore idle (no /clock yet); then the stand-in starts and with its first /clock
-message the whole graph starts together at sim time 0. The run ends at the scenario's duration in
+on sim time and therefore idle (no /clock yet); then the stand-in starts, holds sim time at 0 until
+every one of them (and the recorder) subscribes to its /clock, and the whole graph starts together
+at sim time 0, on the scenario's timeline. The run ends at the scenario's duration in
 sim time; the graph is stopped, the bag closed, and the run is scored from the bag alone (the same
 code as ``mm analyze``), so a graph run and an analysed real-robot bag are scored identically.
 """
@@ -64,11 +65,15 @@ def _configs(run: GraphRun) -> tuple[Any, Any]:
     unknown = sorted(set(run.overrides) - known)
     if unknown:
         raise GraphRunError(f"{source}: no node(s) {unknown} to take parameter overrides")
+    on_sim_time = sum(1 for n in nodes if n["name"] != SIM_NODE and n.get("enabled", True)
+                      and n.get("use_sim_time", data["graph"].get("use_sim_time", False)))
     for node in nodes:
         params = dict(node.get("parameters") or {})
         params.update(run.overrides.get(node["name"], {}))
         if node["name"] == SIM_NODE:
             params["real_time_factor"] = float(run.real_time_factor)
+            # Sim time starts once every node and the recorder (which records /clock) listen.
+            params.setdefault("start_clock_subscribers", on_sim_time + 1)
         node["parameters"] = params
     rest = {"graph": {**data["graph"], "nodes": [n for n in nodes if n["name"] != SIM_NODE]}}
     sim = {"graph": {**data["graph"], "name": "stand-in", "nodes": [n for n in nodes if n["name"] == SIM_NODE]}}
@@ -153,7 +158,6 @@ def run_graph(run: GraphRun, out_dir: Path | str, progress: Callable[[str], None
     try:
         graphs.append(Graph(graph_rest, log_dir=logs).start())
         graphs[0].wait_ready()
-        time.sleep(1.0)  # the recorder discovers topics every 0.25 s
         graphs.append(Graph(graph_sim, log_dir=logs).start())
         graphs[1].wait_ready()
         progress(f"graph up ({run.method}); running {run.duration_s:.1f} s of sim time")

@@ -7,7 +7,7 @@ scenario:
   name: e1_straight_line_obstacle
   description: >-
     EE straight along world +y (lateral to the base) at 0.1 m/s for about 1.6 m; base dead start
-    0.6 s and lag 0.6 s; a wall in front of the base from 6.5 s to 8.0 s.
+    0.6 s and lag 0.6 s; a wall just in front of the base from 6.5 s to 8.0 s.
   duration_s: 24.0                # s of sim time
   teleop:
     profile: straight_line        # mm_bringup.joy_profiles
@@ -21,6 +21,7 @@ scenario:
   sim:
     base_lag_s: 0.6               # s, first-order lag of the wheel drive
     base_start_delay_s: 0.6       # s, dead start from rest
+    base_wall_gap_m: 0.002        # m: the wall appears just ahead of the base, which it stops at 6.5 s
   plan: {}
   controller: {}
   events:                         # sim time [s]

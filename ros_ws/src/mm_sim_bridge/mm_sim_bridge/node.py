@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -45,54 +44,11 @@ from std_srvs.srv import SetBool
 
 from mm_description import robot_params
 from mm_sim_bridge.backend import SimBackendError, SimState
-from mm_sim_bridge.config import (
-    ArmDynamicsConfig,
-    BaseDynamicsConfig,
-    GroundConfig,
-    SimConfig,
-)
 from mm_sim_bridge.events import EventSchedule, EventScheduleError
+from mm_sim_bridge.params import PARAMETERS, SimParam, sim_config_from_params
 
 
-@dataclass(frozen=True)
-class _Param:
-    name: str
-    default: Any
-    description: str
-    low: float | None = None
-    high: float | None = None
-
-
-# One table: name, default, description (with unit), range.
-PARAMETERS: tuple[_Param, ...] = (
-    _Param("real_time_factor", 1.0, "sim time / wall time [-]; 0 = as fast as possible", 0.0, 1000.0),
-    _Param("physics_rate_hz", 1000.0, "physics step rate [Hz]", 100.0, 10000.0),
-    _Param("actuator_rate_hz", 200.0, "actuator/odometry update rate, divides physics rate [Hz]", 10.0, 10000.0),
-    _Param("state_rate_hz", 100.0, "/joint_states, /odom, /ground_truth/odom rate in sim time [Hz]", 1.0, 1000.0),
-    _Param("clock_period_s", 0.005, "/clock period in sim time [s]", 0.001, 0.1),
-    _Param("status_rate_hz", 1.0, "/sim/status rate in wall time [Hz]", 0.1, 50.0),
-    _Param("tick_period_s", 0.005, "wall-clock timer period that steps the physics [s]", 0.0005, 0.1),
-    _Param("base_cmd_timeout_s", 0.5, "a /cmd_vel older than this (sim time) becomes zero [s]", 0.01, 10.0),
-    _Param("arm_cmd_timeout_s", 0.1, "an arm command older than this (sim time) becomes zero [s]", 0.01, 10.0),
-    _Param("step_hang_timeout_s", 2.0, "a physics step running longer than this (wall) is a fault [s]", 0.1, 60.0),
-    _Param("base_lag_s", 0.5, "first-order lag of the wheel drive [s]", 0.0, 5.0),
-    _Param("base_start_delay_s", 0.3, "dead start of the wheel drive from rest [s]", 0.0, 5.0),
-    _Param("arm_time_constant_s", 0.03, "arm joint velocity loop time constant [s]", 0.0, 1.0),
-    _Param("wheel_friction", 0.6, "wheel-ground friction coefficient [-]", 0.01, 3.0),
-    _Param("initial_x_m", 0.0, "initial base_link x in odom [m]", -1e3, 1e3),
-    _Param("initial_y_m", 0.0, "initial base_link y in odom [m]", -1e3, 1e3),
-    _Param("initial_yaw_rad", 0.0, "initial base_link heading [rad]", -math.pi, math.pi),
-    _Param("initial_arm_q", [float(v) for v in robot_params().arm_home],
-           "initial arm joint positions, arm joint order [rad]"),
-    _Param("event_schedule_file", "", "YAML event schedule (see mm_sim_bridge.events); '' = none"),
-    _Param("gui", False, "open the PyBullet GUI"),
-    _Param("fault_injection", "", "test hook: '' | 'raise' | 'hang' at fault_at_s"),
-    _Param("fault_at_s", 1.0, "sim time of the injected fault [s]", 0.0, 1e6),
-    _Param("fault_hang_s", 5.0, "wall duration of an injected hang [s]", 0.0, 600.0),
-)
-
-
-def _descriptor(p: _Param) -> ParameterDescriptor:
+def _descriptor(p: SimParam) -> ParameterDescriptor:
     d = ParameterDescriptor(description=p.description, read_only=True)
     if p.low is not None and p.high is not None:
         if isinstance(p.default, float):
@@ -121,21 +77,16 @@ class PyBulletSimNode(Node):
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         v = {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
         self.params = robot_params()
-        self.config = SimConfig(
-            physics_rate_hz=float(v["physics_rate_hz"]),
-            actuator_rate_hz=float(v["actuator_rate_hz"]),
-            gui=bool(v["gui"]),
-            base=BaseDynamicsConfig(lag_time_constant_s=float(v["base_lag_s"]),
-                                    start_delay_s=float(v["base_start_delay_s"])),
-            arm=ArmDynamicsConfig(time_constant_s=float(v["arm_time_constant_s"])),
-            ground=GroundConfig(wheel_friction=float(v["wheel_friction"])),
-        )
+        self.config = sim_config_from_params(v)
         self.rtf = float(v["real_time_factor"])
         self.state_period_s = 1.0 / float(v["state_rate_hz"])
         self.clock_period_s = float(v["clock_period_s"])
         self.base_timeout_s = float(v["base_cmd_timeout_s"])
         self.arm_timeout_s = float(v["arm_cmd_timeout_s"])
         self.hang_timeout_s = float(v["step_hang_timeout_s"])
+        self.start_subscribers = int(v["start_clock_subscribers"])
+        self.start_wait_timeout_s = float(v["start_wait_timeout_s"])
+        self._next_held_clock_wall = 0.0
         self._max_tick_sim_s = min(0.05, 0.5 * self.arm_timeout_s, 0.5 * self.base_timeout_s)
         self.fault_injection = str(v["fault_injection"])
         self.fault_at_s = float(v["fault_at_s"])
@@ -189,6 +140,7 @@ class PyBulletSimNode(Node):
 
         self._wall_t0 = time.monotonic()
         self._sim_t0 = self.backend.time_s
+        self._obstacles_published = self._obstacles_now()
         self._publish_clock()
         self._publish_state(self.backend.state())
         self.create_timer(float(v["tick_period_s"]), self._tick)
@@ -308,11 +260,37 @@ class PyBulletSimNode(Node):
         return self._block("arm", request, response)
 
     # ------------------------------------------------------------ time
+    def _may_start(self) -> bool:
+        """Whether a held start may go: every expected node listens to /clock, or the wait timed out.
+
+        A graph started on sim time is idle until the first /clock; holding time at 0 until the
+        nodes' /clock subscriptions have matched makes every node (and the recorder) see the run
+        from its start, so a graph run follows the same timeline as the scenario's.
+        """
+        matched = self.pub_clock.get_subscription_count()
+        waited = time.monotonic() - self._wall_t0
+        if matched < self.start_subscribers and waited < self.start_wait_timeout_s:
+            if time.monotonic() >= self._next_held_clock_wall:  # late joiners see that time exists
+                self._next_held_clock_wall = time.monotonic() + 0.1
+                self._publish_clock()
+            return False
+        if matched < self.start_subscribers:
+            self.get_logger().warn(f"starting with {matched} of {self.start_subscribers} /clock subscribers "
+                                   f"after {waited:.1f} s")
+        else:
+            self.get_logger().info(f"{matched} /clock subscribers after {waited:.1f} s: sim time starts")
+        self.start_subscribers = 0
+        self._wall_t0 = time.monotonic()
+        self._sim_t0 = self.backend.time_s
+        return True
+
     def _tick(self) -> None:
         if not self.context.ok():
             return
         if self.fault and self._step_started_wall is None and "raised" in self.fault:
             return  # the physics is not trusted any more: no stepping, no resume
+        if self.start_subscribers and not self._may_start():
+            return
         dt = self.config.actuator_dt_s
         if self.rtf > 0.0:
             target = self._sim_t0 + self.rtf * (time.monotonic() - self._wall_t0)
@@ -333,6 +311,8 @@ class PyBulletSimNode(Node):
             self._step(k)
             if self.fault and "raised" in self.fault:
                 return
+            if self._obstacles_now() != self._obstacles_published:
+                self._publish_status()  # at once: bags date a block to the step, not the status rate
             n -= k
             t = self.backend.time_s
             if t + 1e-9 >= self._next_clock_s:
@@ -412,6 +392,9 @@ class PyBulletSimNode(Node):
             float(x) for x in ang)
         self.pub_truth.publish(truth)
 
+    def _obstacles_now(self) -> tuple[bool, bool]:
+        return self.backend.obstacles.present("base"), self.backend.obstacles.present("arm")
+
     def _publish_status(self) -> None:
         st = DiagnosticStatus()
         st.name = "pybullet_sim"
@@ -421,8 +404,7 @@ class PyBulletSimNode(Node):
         if not self.fault and (self.publisher_problems or self.qos_problems):
             st.level = DiagnosticStatus.WARN
             st.message = "; ".join(list(self.publisher_problems.values()) + list(self.qos_problems.values()))
-        blocked_base = self.backend.obstacles.present("base")
-        blocked_arm = self.backend.obstacles.present("arm")
+        blocked_base, blocked_arm = self._obstacles_published = self._obstacles_now()
         st.values = [
             KeyValue(key="sim_time_s", value=f"{self.backend.time_s:.3f}"),
             KeyValue(key="fault", value=str(bool(self.fault))),

@@ -20,6 +20,7 @@ from mm_sim_bridge.config import (
     ArmDynamicsConfig,
     BaseDynamicsConfig,
     GroundConfig,
+    ObstacleConfig,
     OdometryConfig,
     SimConfig,
     SimConfigError,
@@ -68,6 +69,8 @@ PARAMETERS: tuple[SimParam, ...] = (
     SimParam("tick_period_s", 0.005, "wall-clock timer period that steps the physics [s]", 0.0005, 0.1),
     SimParam("base_cmd_timeout_s", 0.5, "a /cmd_vel older than this (sim time) becomes zero [s]", 0.01, 10.0),
     SimParam("arm_cmd_timeout_s", 0.1, "an arm command older than this (sim time) becomes zero [s]", 0.01, 10.0),
+    SimParam("start_clock_subscribers", 0, "hold sim time at 0 until /clock has this many subscribers; 0 = start at once", 0, 1000),
+    SimParam("start_wait_timeout_s", 15.0, "wall time after which a held start goes ahead anyway [s]", 0.0, 600.0),
     SimParam("step_hang_timeout_s", 2.0, "a physics step running longer than this (wall) is a fault [s]", 0.1, 60.0),
     SimParam("base_lag_s", 0.5, "first-order lag of the wheel drive [s]", 0.0, 5.0),
     SimParam("base_start_delay_s", 0.3, "dead start of the wheel drive from rest [s]", 0.0, 5.0),
@@ -76,6 +79,7 @@ PARAMETERS: tuple[SimParam, ...] = (
     SimParam("arm_time_constant_s", 0.03, "arm joint velocity loop time constant [s]", 0.0, 1.0),
     SimParam("wheel_friction", 0.6, "wheel-ground friction coefficient [-]", 0.01, 3.0),
     SimParam("lateral_friction_scale", 1.0, "wheel friction along the axle / along the tread [-]", 0.01, 2.0),
+    SimParam("base_wall_gap_m", 0.03, "free distance from the base's front to a block_base wall [m]", 0.0, 2.0),
     SimParam("odometry_slip_factor", 0.0, "chi the wheel odometry assumes [-]; 0 = the robot's", 0.0, 10.0),
     SimParam("initial_x_m", 0.0, "initial base_link x in odom [m]", -1e3, 1e3),
     SimParam("initial_y_m", 0.0, "initial base_link y in odom [m]", -1e3, 1e3),
@@ -94,6 +98,7 @@ INITIAL_STATE_PARAMETERS = ("initial_x_m", "initial_y_m", "initial_yaw_rad", "in
 NODE_ONLY_PARAMETERS = (
     "real_time_factor", "state_rate_hz", "clock_period_s", "status_rate_hz", "tick_period_s",
     "base_cmd_timeout_s", "arm_cmd_timeout_s", "step_hang_timeout_s", "event_schedule_file",
+    "start_clock_subscribers", "start_wait_timeout_s",
     "fault_injection", "fault_at_s", "fault_hang_s",
 )
 
@@ -112,6 +117,12 @@ def _check_value(spec: SimParam, value: Any, where: str) -> Any:
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise SimConfigError(f"{name} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SimConfigError(f"{name} must be an integer, got {value!r}")
+        if (spec.low is not None and value < spec.low) or (spec.high is not None and value > spec.high):
+            raise SimConfigError(f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value}")
         return value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -201,6 +212,7 @@ def sim_config_from_params(values: Mapping[str, Any], where: str = "") -> SimCon
                 lateral_friction_scale=float(v["lateral_friction_scale"]),
             ),
             odometry=OdometryConfig(slip_factor=chi_odom if chi_odom > 0.0 else None),
+            obstacles=ObstacleConfig(base_gap_m=float(v["base_wall_gap_m"])),
         )
     except SimConfigError as error:
         raise SimConfigError(f"{where}{error}") from error
