@@ -111,6 +111,25 @@ def test_commands_finite_limited_and_acceleration_limited(model: WholeBodyModel,
     assert cmd.accel_limited or cmd.saturated  # with a 0.05 offset and gain 50, a limit is active
 
 
+@pytest.mark.parametrize("method", ["traditional", "perceptive"])
+def test_limiter_continues_from_what_was_sent(model: WholeBodyModel, plan: Plan, method: str) -> None:
+    """A zero sent between cycles (the node's watchdog) is followed by a ramp, not a step back."""
+    ctrl = make_controller(method, model, ControllerConfig(gain_ee_per_s=50.0))
+    params = model.params
+    dt = 0.01
+    for i in range(50, 120):  # up to speed, acceleration-limited
+        t = float(plan.rows[i, COL_T])
+        cmd = ctrl.step(plan, measurement_at(plan, i, offset=0.05), estimate(float(plan.s[i]), t), t, dt)
+    assert abs(cmd.v) > 2.0 * params.base_max_linear_accel_mps2 * dt  # moving: a step back would show
+    ctrl.sent(np.zeros(9))
+    t = float(plan.rows[120, COL_T])
+    cmd = ctrl.step(plan, measurement_at(plan, 120, offset=0.05), estimate(float(plan.s[120]), t), t, dt)
+    assert abs(cmd.v) <= params.base_max_linear_accel_mps2 * dt + 1e-12
+    assert np.abs(cmd.qdot_arm).max() <= params.arm_max_joint_accel_radps2 * dt + 1e-12
+    with pytest.raises(ValueError):
+        ctrl.sent(np.full(9, np.nan))
+
+
 def test_compensated_arm_cancels_measured_base_motion(model: WholeBodyModel, plan: Plan) -> None:
     """J_b J_adm (v, w)_meas + J_a qdot = desired EE twist: the arm absorbs the base's real motion."""
     cfg = ControllerConfig(acceleration_limits=False, gain_arm_nullspace_per_s=0.0)

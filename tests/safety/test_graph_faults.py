@@ -38,6 +38,10 @@ AHEAD = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]  # EE along world x: the base must drive 
 HELD, RELEASED = [1, 0], [0, 0]
 EPS = 1e-3  # m/s, rad/s: a robot at rest is held by feedback commands of ~1e-4 (docs/safety.md)
 MAX_LEAD_S = 0.3  # m of s, motion_plan default
+# One cycle of coordination_controller (control_rate_hz 100). /cmd_vel carries no stamp, so a command
+# slope is taken over receive times, but two commands the probe took in within one /clock tick are
+# still a control cycle apart: the slope divides by at least this.
+CONTROL_PERIOD_S = 0.01
 
 
 def graph_config(tmp: Path):
@@ -231,19 +235,19 @@ def test_case4_deadman_released_with_puck_deflected_repeats_zeros(graph) -> None
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param("spaceball_teleop", marks=pytest.mark.xfail(
-        strict=False, reason="open, intermittent: a safe-stop zero after the teleop restart steps the base "
-        "command at the bound (5.0 m/s^2 measured once; passes in other runs)")),
+    "spaceball_teleop",
     pytest.param("coordination_controller", marks=pytest.mark.xfail(
-        strict=False, reason="open, intermittent: the restarted controller's acceleration limiter starts "
-        "from zero, so a base moving at ~0.1 m/s sees its command step down in one cycle (19.5 m/s^2 "
-        "measured once, under 5 in earlier runs); seeding it from the measured motion is the fix to make")),
+        strict=False, reason="open, intermittent: the restarted controller ramps from zero (0.06-0.5 m/s^2 "
+        "measured), but its limiter takes dt from its own clock, so a late cycle on a loaded box allows a "
+        "bigger step (3.1 m/s^2 measured once, bound 5); dt from the state stamps is the fix to make")),
     pytest.param("motion_plan", marks=pytest.mark.xfail(
-        strict=False, reason="open, intermittent (passed in the last full run, failed in F's): after a "
-        "motion_plan restart the other nodes can hold the old plan's s* for a while; see docs/safety.md")),
+        strict=False, reason="open, intermittent: after a motion_plan restart the other nodes can hold "
+        "the old plan's s* for a while and the base command then steps (7.1 and 11.8 m/s^2 measured in "
+        "two of four runs, bound 5); see docs/safety.md")),
     pytest.param("perceptive_reference", marks=pytest.mark.xfail(
-        strict=False, reason="open: a restarted perceptive_reference recomputes s* from the measured EE "
-        "(whole-plan search, no longer 0), but the base command then steps at ~6.3 m/s^2 (bound 5)")),
+        strict=False, reason="open, intermittent: a restarted perceptive_reference recomputes s* from the "
+        "measured EE over the whole plan; in one of four runs s* came back 0.16 m behind the last one "
+        "(bound 0.02), in another the base command stepped at 9.9 m/s^2 (bound 5)")),
 ])
 def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     g, probe = graph
@@ -265,8 +269,8 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
                             every=probe.send_joy, period_s=0.02), f"{name}: no recovery\n{entry.log_tail()}"
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
-    dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, 1e-3) for (ta, a), (tb, b) in zip(cmds, cmds[1:])),
-             default=0.0)
+    dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
+              for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
     s_after = [s for t, s in probe.s_star if t >= t_restart]
     print(f"case 16 {name}: max base command slope after restart {dv:.2f} m/s^2, "
           f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f}")

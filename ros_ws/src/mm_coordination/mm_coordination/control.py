@@ -262,6 +262,17 @@ class Controller:
         """Forget the previous command (acceleration limiter) and any reference state."""
         self._u_prev = np.zeros(self.model.n_u)
 
+    def sent(self, u: np.ndarray) -> None:
+        """Tell the limiter what really went out (a guard's scaled command, a watchdog's zero).
+
+        The acceleration limiter continues from the command the robot got, so a zero slipped in
+        between two cycles is followed by a ramp, not by a step back to the previous speed.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.model.n_u,) or not np.isfinite(u).all():
+            raise ValueError(f"sent command must be {self.model.n_u} finite values, got {u!r}")
+        self._u_prev = u.copy()
+
     def _zero(self, status: str, s_ref: float = 0.0) -> Command:
         self._u_prev = np.zeros(self.model.n_u)
         zero3 = np.zeros(3)

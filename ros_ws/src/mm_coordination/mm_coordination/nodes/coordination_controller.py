@@ -247,11 +247,7 @@ class CoordinationControllerNode(Node):
         # back into its workspace (scaling the base too deadlocks a stretched arm, see docs/safety.md).
         qdot = qdot * sing.scale
         u_wheels = np.asarray(command.u_wheels, dtype=float)
-        # Keep the acceleration limiter consistent with what was really sent.
-        previous = getattr(self.controller, "_u_prev", None)
-        if isinstance(previous, np.ndarray) and previous.shape == (2 + qdot.size,):
-            previous[:2] = u_wheels
-            previous[2:] = qdot
+        self.controller.sent(np.concatenate([u_wheels, qdot]))  # the limiter continues from what went out
         status = command.status
         if self.limit_joints:
             status = "joint_limit: " + ", ".join(self.limit_joints)
@@ -281,6 +277,7 @@ class CoordinationControllerNode(Node):
             self.arm_array_pub.publish(Float64MultiArray(data=[float(v) for v in qdot]))
 
     def publish_zero(self) -> None:
+        self.controller.sent(np.zeros(self.controller.model.n_u))
         self.cmd_pub.publish(Twist())
         self.publish_arm(np.zeros(len(self.arm_joints)), self.now_s())
 
