@@ -238,8 +238,8 @@ def test_case4_deadman_released_with_puck_deflected_repeats_zeros(graph) -> None
     "spaceball_teleop",
     pytest.param("coordination_controller", marks=pytest.mark.xfail(
         strict=False, reason="open, intermittent: the restarted controller ramps from zero (0.06-0.5 m/s^2 "
-        "measured), but its limiter takes dt from its own clock, so a late cycle on a loaded box allows a "
-        "bigger step (3.1 m/s^2 measured once, bound 5); dt from the state stamps is the fix to make")),
+        "measured), but before a late cycle was capped at twice the usual period one run stepped at 3.1 "
+        "m/s^2 (bound 5); kept open until the cap has been measured over more runs")),
     pytest.param("motion_plan", marks=pytest.mark.xfail(
         strict=False, reason="open, intermittent: after a motion_plan restart the other nodes can hold "
         "the old plan's s* for a while and the base command then steps (7.1 and 11.8 m/s^2 measured in "

@@ -101,6 +101,7 @@ class CoordinationControllerNode(Node):
         self.estimate: Estimate | None = None
         self.anchored = False
         self.t_last_cycle: float | None = None
+        self.period_s = 1.0 / self.p["control_rate_hz"]  # the usual cycle period, smoothed [s]
         self.last: Command | None = None
         self.cycles = 0
         self.zero_cycles = 0
@@ -204,10 +205,15 @@ class CoordinationControllerNode(Node):
 
     def cycle(self) -> None:
         now = self.now_s()
-        dt = now - self.t_last_cycle if self.t_last_cycle is not None else 1.0 / self.p["control_rate_hz"]
+        dt = now - self.t_last_cycle if self.t_last_cycle is not None else self.period_s
         if dt <= 0.0:
             return
         self.t_last_cycle = now
+        # A late cycle (a loaded box, a burst of queued states) must not let the acceleration
+        # limiter take a bigger step: a cycle counts for at most twice the usual cycle period.
+        usual = self.period_s
+        self.period_s += 0.05 * (min(dt, 10.0 * usual) - usual)
+        dt = min(dt, 2.0 * usual)
         plan = self.receiver.plan
         if self.generation != self.receiver.generation:
             self.generation = self.receiver.generation
