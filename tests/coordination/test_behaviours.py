@@ -143,6 +143,10 @@ def test_b6_release_comes_to_rest_at_path_end(method: str) -> None:
     assert np.linalg.norm(trace.p_ee_true[-1] - end) < tol
     if method != "traditional":
         assert trace.commands[-1].s_ref == pytest.approx(trace.plan.s_end)
+    # settled: exactly zero, so a real drive with a deadband neither creeps nor hums
+    rest = [c for t, c in zip(trace.t, trace.commands) if 11.5 <= t < 12.0]
+    assert all(c.status == "at_rest" for c in rest), {c.status for c in rest}
+    assert all(c.v == 0.0 and c.omega == 0.0 and not np.any(c.qdot_arm) for c in rest)
 
 
 @pytest.mark.parametrize("method", PERCEPTIVE)

@@ -173,3 +173,60 @@ def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
         ControllerConfig(lead_max_s=0.01, lead_ramp_s=0.02)
     with pytest.raises(ValueError, match="gain_ee_per_s"):
         ControllerConfig(gain_ee_per_s=0.0)
+
+
+@pytest.mark.parametrize("method", ["perceptive", "perceptive_paper"])
+def test_missing_estimate_brakes_within_the_acceleration_limits(model: WholeBodyModel, plan: Plan, method: str) -> None:
+    """s* lost while the robot is measured (perceptive_reference restarting, a new plan): a
+    controlled stop, not a step of a heavy base to zero; then the zero safe state."""
+    ctrl = make_controller(method, model, ControllerConfig(gain_ee_per_s=50.0))
+    params = model.params
+    dt = 0.01
+    for i in range(50, 120):
+        t = float(plan.rows[i, COL_T])
+        cmd = ctrl.step(plan, measurement_at(plan, i, offset=0.05), estimate(float(plan.s[i]), t), t, dt)
+    assert abs(cmd.v) > 2.0 * params.base_max_linear_accel_mps2 * dt
+    previous = np.concatenate((cmd.u_wheels, cmd.qdot_arm))
+    ctrl.new_plan()  # e.g. motion_plan restarted: its s* has yet to come, the robot is still moving
+    assert ctrl.s_ref is None
+    statuses = []
+    for k in range(200):
+        cmd = ctrl.step(plan, measurement_at(plan, 120, t=t + k * dt, offset=0.05), None, t + k * dt, dt)
+        u = np.concatenate((cmd.u_wheels, cmd.qdot_arm))
+        dvw = model.J_u @ (u[:2] - previous[:2])
+        assert abs(dvw[0]) <= params.base_max_linear_accel_mps2 * dt + 1e-12
+        assert abs(dvw[1]) <= params.base_max_angular_accel_radps2 * dt + 1e-12
+        assert np.abs(u[2:] - previous[2:]).max() <= params.arm_max_joint_accel_radps2 * dt + 1e-12
+        statuses.append(cmd.status)
+        previous = u
+    assert statuses[0] == "braking: no_estimate"
+    assert cmd.safe_stop and cmd.status == "no_estimate" and not np.any(previous)
+
+
+def test_rest_at_the_plan_end_is_exact_with_hysteresis(model: WholeBodyModel, plan: Plan) -> None:
+    """At the plan end a settled robot gets exactly zero; a small drift stays at rest, a larger
+    one is corrected; a growing plan leaves the rest."""
+    ctrl = make_controller("perceptive", model)
+    end = len(plan) - 1
+    s_end = plan.s_end
+    t = float(plan.rows[end, COL_T])
+
+    def at_end(offset: np.ndarray, k: int):
+        row = plan.rows[end]
+        m = Measurement(t + 0.01 * k, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), row[SL_Q_ARM] + offset)
+        return ctrl.step(plan, m, estimate(s_end, t + 0.01 * k), t + 0.01 * k, 0.01)
+
+    for k in range(300):  # s_ref reaches the end from wherever it starts
+        cmd = at_end(np.zeros(7), k)
+    assert cmd.status == "at_rest" and ctrl.resting
+    assert cmd.v == 0.0 and cmd.omega == 0.0 and not np.any(cmd.qdot_arm)
+    small = np.zeros(7)
+    small[3] = 0.0005  # elbow: a fraction of a mm at the EE, inside the exit tolerance
+    cmd = at_end(small, 300)
+    assert cmd.status == "at_rest" and not np.any(cmd.qdot_arm)
+    large = np.zeros(7)
+    large[3] = 0.03
+    cmd = at_end(large, 301)
+    assert cmd.status == "end_of_plan" and np.any(cmd.qdot_arm)
+    with pytest.raises(ValueError):
+        ControllerConfig(rest_position_m=0.01, rest_exit_position_m=0.005)

@@ -47,3 +47,18 @@ def test_analysis_of_the_bag_reproduces_the_run_metrics(runs: dict) -> None:
                 "final_path_progress", "max_cmd_linear_mps", "max_cmd_joint_radps"):
         assert again[key] == pytest.approx(written[key], rel=1e-9, abs=1e-12), key
     assert again["scenario"] == SCENARIO and again["method"] == "perceptive"
+
+
+def test_graph_runner_waits_for_every_sim_time_node_and_the_recorder() -> None:
+    """The stand-in holds sim time until the enabled nodes on /clock and the recorder listen,
+    counted from the parsed graph (its defaults), not from the raw YAML."""
+    from mm_bringup.graph_runner import GraphRun, _configs
+
+    run = GraphRun("s", "perceptive", 1.0, {"motion_plan": {"rate_hz": 25.0}}, real_time_factor=2.0)
+    rest, sim = _configs(run)
+    on_clock = [spec.name for spec in rest.enabled_nodes if spec.use_sim_time]
+    assert on_clock and "pybullet_sim" not in on_clock
+    params = dict(sim.node("pybullet_sim").parameters)
+    assert params["start_clock_subscribers"] == len(on_clock) + 1
+    assert params["real_time_factor"] == 2.0
+    assert dict(rest.node("motion_plan").parameters)["rate_hz"] == 25.0

@@ -82,6 +82,7 @@ class World(Probe):
         self.q = HOME.copy()
         self.s_star = 0.0
         self.s_end = 0.0
+        self.plan_t0 = 0.0  # the plan the s* belongs to (its first row's t)
         self.odom_x = 0.0
         self.stamp_s: float | None = None  # header stamp override [s] (None: now)
         self.joint_order: list[str] | None = None
@@ -93,6 +94,7 @@ class World(Probe):
     def send_plan(self, rows: np.ndarray) -> None:
         self.plan_pub.publish(table_msg(PLAN_FIELDS, rows, first_row=0))
         self.s_end = float(rows[-1, 0])
+        self.plan_t0 = float(rows[0, 1])
 
     def publish_state(self) -> None:
         now = self.now()
@@ -115,7 +117,7 @@ class World(Probe):
         odom.pose.pose.orientation.w = 1.0
         self.odom_pub.publish(odom)
         self.js_pub.publish(js)
-        row = np.array([[now, self.s_star, self.s_star, self.s_star, self.s_end, 0.0]])
+        row = np.array([[now, self.s_star, self.s_star, self.s_star, self.s_end, 0.0, self.plan_t0]])
         self.ref_pub.publish(table_msg(REFERENCE_FIELDS, row))
 
     def run(self, seconds: float) -> None:

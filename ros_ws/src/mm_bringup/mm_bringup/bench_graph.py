@@ -229,7 +229,7 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
 
     from mm_coordination.nodes.convert import s_to_stamp, table_msg
     from mm_coordination.nodes.perceptive_reference import REFERENCE_FIELDS, REFERENCE_TOPIC
-    from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC
+    from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_id
     from mm_coordination.perceptive import REASONS
 
     model, plan, chunks = _make_plan()
@@ -305,9 +305,10 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
     odom.pose.pose.orientation.w = 1.0
     reason_tracking = float(REASONS.index("tracking"))
     s_end = plan.s_end
+    plan_t0 = plan_id(plan)
 
     def send_reference(now_s: float) -> None:
-        row = np.array([[now_s, 0.0, 0.0, 0.0, s_end, reason_tracking]])
+        row = np.array([[now_s, 0.0, 0.0, 0.0, s_end, reason_tracking, plan_t0]])
         pub_ref.publish(table_msg(REFERENCE_FIELDS, row))
 
     def send_odom(now_s: float) -> None:

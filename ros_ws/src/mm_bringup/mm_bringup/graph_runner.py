@@ -65,19 +65,18 @@ def _configs(run: GraphRun) -> tuple[Any, Any]:
     unknown = sorted(set(run.overrides) - known)
     if unknown:
         raise GraphRunError(f"{source}: no node(s) {unknown} to take parameter overrides")
-    on_sim_time = sum(1 for n in nodes if n["name"] != SIM_NODE and n.get("enabled", True)
-                      and n.get("use_sim_time", data["graph"].get("use_sim_time", False)))
     for node in nodes:
-        params = dict(node.get("parameters") or {})
-        params.update(run.overrides.get(node["name"], {}))
-        if node["name"] == SIM_NODE:
-            params["real_time_factor"] = float(run.real_time_factor)
-            # Sim time starts once every node and the recorder (which records /clock) listen.
-            params.setdefault("start_clock_subscribers", on_sim_time + 1)
-        node["parameters"] = params
-    rest = {"graph": {**data["graph"], "nodes": [n for n in nodes if n["name"] != SIM_NODE]}}
-    sim = {"graph": {**data["graph"], "name": "stand-in", "nodes": [n for n in nodes if n["name"] == SIM_NODE]}}
-    return parse_graph_config(rest, source), parse_graph_config(sim, source)
+        node["parameters"] = {**(node.get("parameters") or {}), **run.overrides.get(node["name"], {})}
+    rest = parse_graph_config({"graph": {**data["graph"], "nodes": [n for n in nodes if n["name"] != SIM_NODE]}},
+                              source)
+    # Sim time starts once every node on sim time and the recorder (which records /clock) listen.
+    on_sim_time = sum(1 for spec in rest.enabled_nodes if spec.use_sim_time)
+    sim_nodes = [n for n in nodes if n["name"] == SIM_NODE]
+    for node in sim_nodes:
+        node["parameters"]["real_time_factor"] = float(run.real_time_factor)
+        node["parameters"].setdefault("start_clock_subscribers", on_sim_time + 1)
+    sim = parse_graph_config({"graph": {**data["graph"], "name": "stand-in", "nodes": sim_nodes}}, source)
+    return rest, sim
 
 
 def _wait_for_sim_time(duration_s: float, wall_timeout_s: float, graphs: list[Graph],

@@ -108,8 +108,9 @@ class Command(NamedTuple):
         p_ee_desired_in_world: (3,) desired EE position used [m].
         quat_ee_desired_in_world: (4,) desired EE orientation used, (x, y, z, w).
         s_ref: Reference path parameter used [m] (traditional: the s at the current time).
-        status: ``"tracking"``, ``"governed"`` (s_ref waits for s*), ``"end_of_plan"``,
-            ``"stale_measurement"``, ``"no_estimate"``, ``"no_plan"`` or ``"invalid_dt"``.
+        status: ``"tracking"``, ``"governed"`` (s_ref waits for s*), ``"end_of_plan"``, ``"at_rest"``
+            (settled at the plan end: exactly zero), ``"stale_measurement"``, ``"no_estimate"``,
+            ``"braking: no_estimate"`` (a controlled stop toward it), ``"no_plan"`` or ``"invalid_dt"``.
         saturated: The velocity saturation scaled the command.
         accel_limited: The acceleration limit changed the command.
         safe_stop: The command is the zero safe state.
@@ -152,6 +153,20 @@ class ControllerConfig:
         arm_resolver: Arm-only resolution of the perceptive controllers.
         nullspace_every: Traditional: recompute the manipulability gradient every this many steps.
         acceleration_limits: Apply the base and arm acceleration limits of the description.
+        rest_speed: At the plan end the robot counts as settled once every commanded speed
+            (v [m/s], omega [rad/s], arm joints [rad/s]) is at most this ...
+        rest_base_speed: ... the measured base speed (v [m/s], omega [rad/s]) at most this (a
+            coasting base would carry the EE off while the arm is held) ...
+        rest_position_m, rest_angle_rad: ... and the EE is this close to the plan's end pose; the
+            command is then exactly zero.
+        rest_exit_position_m, rest_exit_angle_rad: A resting robot whose EE drifts farther than
+            this from the end pose is corrected again (hysteresis against chatter).
+        rest_hold_s: The plan end must have stood still this long before the robot may rest or the
+            base settle: a reference that merely catches up with a slowly growing plan is not a stop.
+        base_settle_m, base_settle_rad: ``perceptive`` with base pose tracking: at the plan end a
+            base this close to its planned end pose is no longer corrected (the arm holds the EE
+            through the measured base); the nonholonomic tracker cannot remove a lateral error at
+            zero feedforward speed and would otherwise nudge the base forever.
     """
 
     gain_ee_per_s: float = 5.0
@@ -168,6 +183,15 @@ class ControllerConfig:
     arm_resolver: ResolverConfig = field(default_factory=lambda: ResolverConfig(method="dls", joint_limit_gain=1.0))
     nullspace_every: int = 10
     acceleration_limits: bool = True
+    rest_speed: float = 0.02
+    rest_base_speed: float = 0.002
+    rest_position_m: float = 0.0003
+    rest_angle_rad: float = 0.002
+    rest_exit_position_m: float = 0.001
+    rest_exit_angle_rad: float = 0.005
+    rest_hold_s: float = 0.5
+    base_settle_m: float = 0.15
+    base_settle_rad: float = 0.2
 
     def __post_init__(self) -> None:
         for name in (
@@ -178,6 +202,13 @@ class ControllerConfig:
             "end_decel_s_per_s2",
             "measurement_timeout_s",
             "estimate_timeout_s",
+            "rest_speed",
+            "rest_base_speed",
+            "rest_position_m",
+            "rest_angle_rad",
+            "rest_hold_s",
+            "base_settle_m",
+            "base_settle_rad",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -186,6 +217,8 @@ class ControllerConfig:
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
         if self.lead_ramp_s > self.lead_max_s:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
+        if self.rest_exit_position_m < self.rest_position_m or self.rest_exit_angle_rad < self.rest_angle_rad:
+            raise ValueError("the rest exit tolerances must not be tighter than the rest entry tolerances")
         if self.nullspace_every < 1:
             raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
 
@@ -261,6 +294,28 @@ class Controller:
     def reset(self) -> None:
         """Forget the previous command (acceleration limiter) and any reference state."""
         self._u_prev = np.zeros(self.model.n_u)
+        self._resting = False
+        self._plan_end_seen = math.nan
+        self._t_plan_end_changed = -math.inf
+
+    def _plan_stopped(self, plan: Plan, t_now: float) -> bool:
+        """The plan's end has not moved for ``rest_hold_s`` (the operator stopped commanding)."""
+        if plan.s_end != self._plan_end_seen:
+            self._plan_end_seen = plan.s_end
+            self._t_plan_end_changed = t_now
+        return t_now - self._t_plan_end_changed >= self.config.rest_hold_s
+
+    def new_plan(self) -> None:
+        """A new plan replaced the old one: forget the reference state, but keep the limiter's last
+        command (the robot is still moving; the next commands ramp from there)."""
+        u = self._u_prev
+        self.reset()
+        self._u_prev = u
+
+    @property
+    def resting(self) -> bool:
+        """The robot has settled at the plan end and is commanded exactly zero."""
+        return self._resting
 
     def sent(self, u: np.ndarray) -> None:
         """Tell the limiter what really went out (a guard's scaled command, a watchdog's zero).
@@ -277,6 +332,43 @@ class Controller:
         self._u_prev = np.zeros(self.model.n_u)
         zero3 = np.zeros(3)
         return Command(0.0, 0.0, np.zeros(2), np.zeros(7), zero3, np.array([0.0, 0.0, 0.0, 1.0]), s_ref, status, False, False, True)
+
+    def _brake(self, status: str, s_ref: float, dt: float) -> Command:
+        """A controlled stop: ramp the previous command to zero within the acceleration limits.
+
+        For a missing s* while the robot is measured (perceptive_reference restarting, a new plan
+        not yet estimated): the robot is known, so a heavy base is not stepped to zero. Once the
+        previous command is zero this is the zero safe state.
+        """
+        if not (self.config.acceleration_limits and np.any(self._u_prev) and math.isfinite(dt) and dt > 0.0):
+            return self._zero(status, s_ref)
+        u = self._limit(np.zeros(self.model.n_u), dt)
+        if not np.any(u):
+            return self._zero(status, s_ref)
+        self._u_prev = u
+        j00, j01, j10, j11 = self._ju
+        u_l, u_r = u[:2].tolist()
+        return Command(j00 * u_l + j01 * u_r, j10 * u_l + j11 * u_r, u[:2], u[2:], np.zeros(3),
+                       np.array([0.0, 0.0, 0.0, 1.0]), s_ref, "braking: " + status, False, True, False)
+
+    def _rest(self, u: np.ndarray, point: PlanPoint, pose: pin.SE3, base_velocity: np.ndarray) -> tuple[np.ndarray, str]:
+        """At the plan end: exactly zero once the robot has settled, so that a real drive with a
+        deadband neither creeps nor hums; corrected again if the EE drifts off (hysteresis)."""
+        cfg = self.config
+        err = self._pose_error(point, pose.translation, pose.rotation)
+        e_p = math.sqrt(float(err[:3] @ err[:3]))
+        e_r = math.sqrt(float(err[3:] @ err[3:]))
+        if self._resting:
+            self._resting = e_p <= cfg.rest_exit_position_m and e_r <= cfg.rest_exit_angle_rad
+        else:
+            j00, j01, j10, j11 = self._ju
+            u_l, u_r = u[:2].tolist()
+            speed = max(abs(j00 * u_l + j01 * u_r), abs(j10 * u_l + j11 * u_r), float(np.abs(u[2:]).max()))
+            self._resting = (speed <= cfg.rest_speed and float(np.abs(base_velocity).max()) <= cfg.rest_base_speed
+                             and e_p <= cfg.rest_position_m and e_r <= cfg.rest_angle_rad)
+        if self._resting:
+            return np.zeros_like(u), "at_rest"
+        return u, "end_of_plan"
 
     def _stale(self, measurement: Measurement | None, t_now: float) -> bool:
         return measurement is None or not (t_now - measurement.t <= self.config.measurement_timeout_s)
@@ -314,29 +406,36 @@ class Controller:
         factor *= extra
         return (u * factor if factor < 1.0 else u), factor
 
+    def _limit(self, u: np.ndarray, dt: float) -> np.ndarray:
+        """The acceleration limits, from the previous command (one factor for the base, one for the arm)."""
+        if not self.config.acceleration_limits:
+            return u
+        j00, j01, j10, j11 = self._ju
+        du = u - self._u_prev
+        du_l, du_r = du[:2].tolist()
+        dv = abs(j00 * du_l + j01 * du_r)
+        dw = abs(j10 * du_l + j11 * du_r)
+        k_base = 1.0
+        if dv > self._a_lin * dt:
+            k_base = self._a_lin * dt / dv
+        if dw > self._a_ang * dt:
+            k_base = min(k_base, self._a_ang * dt / dw)
+        du_arm = du[2:]
+        peak = float(np.absolute(du_arm, out=self._abs[2:]).max())
+        k_arm = min(1.0, self._a_arm * dt / peak) if peak > 0.0 else 1.0
+        if k_base < 1.0 or k_arm < 1.0:
+            du[:2] *= k_base
+            du_arm *= k_arm
+            return self._u_prev + du
+        return u
+
     def _finish(self, u: np.ndarray, point: PlanPoint, s_ref: float, status: str, dt: float) -> Command:
         u, factor = self._saturate(u)
         saturated = factor < 1.0
-        limited = False
+        limited_u = self._limit(u, dt)
+        limited = limited_u is not u
+        u = limited_u
         j00, j01, j10, j11 = self._ju
-        if self.config.acceleration_limits:
-            du = u - self._u_prev
-            du_l, du_r = du[:2].tolist()
-            dv = abs(j00 * du_l + j01 * du_r)
-            dw = abs(j10 * du_l + j11 * du_r)
-            k_base = 1.0
-            if dv > self._a_lin * dt:
-                k_base = self._a_lin * dt / dv
-            if dw > self._a_ang * dt:
-                k_base = min(k_base, self._a_ang * dt / dw)
-            du_arm = du[2:]
-            peak = float(np.absolute(du_arm, out=self._abs[2:]).max())
-            k_arm = min(1.0, self._a_arm * dt / peak) if peak > 0.0 else 1.0
-            if k_base < 1.0 or k_arm < 1.0:
-                limited = True
-                du[:2] *= k_base
-                du_arm *= k_arm
-                u = self._u_prev + du
         if not np.isfinite(u).all():
             return self._zero("invalid_command", s_ref)
         self._u_prev = u
@@ -400,11 +499,19 @@ class TraditionalController(Controller):
         kin = self.model.kinematics(measurement.base_pose, measurement.q_arm)
         pose = kin.pose_ee_in_world
         twist = point.twist_ee_in_world + self.config.gain_ee_per_s * self._pose_error(point, pose.translation, pose.rotation)
-        if self._steps % self.config.nullspace_every == 0:
+        at_end = t_now > plan.t_end + dt
+        stopped = self._plan_stopped(plan, t_now) and at_end
+        if stopped:
+            self._u0[:] = 0.0  # at the end of a stopped plan the secondary objective rests too
+        elif self._steps % self.config.nullspace_every == 0:
             self._u0 = nullspace_gradient(self.model, measurement.q_arm, self.config.resolver)
         self._steps += 1
         u = self._resolver.solve(kin.jacobian_m, twist, self._u0)
-        status = "end_of_plan" if t_now > plan.t_end + dt else "tracking"
+        if stopped:
+            u, status = self._rest(u, point, pose, measurement.base_velocity)
+        else:
+            self._resting = False
+            status = "end_of_plan" if at_end else "tracking"
         return self._finish(u, point, point.s, status, dt)
 
 
@@ -481,13 +588,14 @@ class PerceptiveController(Controller):
         if len(plan) == 0:
             return self._zero("no_plan")
         if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
-            return self._zero("no_estimate", self._s_ref or 0.0)
+            return self._brake("no_estimate", self._s_ref or 0.0, dt)
         assert measurement is not None
         # One finiteness check for every input (a NaN or inf anywhere makes the sum non-finite).
         if not math.isfinite(float(measurement.base_pose.sum()) + float(measurement.q_arm.sum())
                              + float(measurement.base_velocity.sum()) + measurement.d + estimate.s_star):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
         s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
+        stopped = self._plan_stopped(plan, t_now) and status == "end_of_plan"
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
         point = PlanPoint(plan._interpolate(i, alpha, self._buf), i)
         row = point.row
@@ -513,6 +621,9 @@ class PerceptiveController(Controller):
             e_y = -s_ * dx + c * dy
             v = v_ff * math.cos(e_theta) + k_b * e_x
             omega = omega_ff + k_b * e_theta + cfg.gain_base_lateral_per_m2 * v_ff * e_y
+            if stopped and math.hypot(e_x, e_y) <= cfg.base_settle_m \
+                    and abs(e_theta) <= cfg.base_settle_rad:
+                v = omega = 0.0  # settled: the arm holds the EE through the measured base
         else:  # eq. 16 on (d, theta), the seed's base law
             v = v_ff + k_b * (float(row[COL_D]) - measurement.d)
             omega = omega_ff + k_b * e_theta
@@ -524,7 +635,10 @@ class PerceptiveController(Controller):
         jac, pose = model._jacobian_and_pose(base_pose, q)
         jac_arm = jac[:, model._arm_idx_v]
         u0 = row[SL_Q_ARM] - q
-        u0 *= cfg.gain_arm_nullspace_per_s
+        # At the end of a stopped plan the base may rest off its planned pose (base_settle_m), so
+        # the planned joints are no target any more: the pull toward them would keep the arm
+        # moving in its null space for seconds.
+        u0 *= 0.0 if stopped else cfg.gain_arm_nullspace_per_s
         if cfg.arm_resolver.joint_limit_gain > 0.0:
             # Keep off the joint limits (null space only), acting only inside a band near a limit,
             # so that an arm at rest away from its limits stays at rest.
@@ -562,6 +676,10 @@ class PerceptiveController(Controller):
             err[3:] = pin.log3(matrix_from_quat(row[SL_QUAT_EE_A]) @ rotation_a.T)
             twist = jac_a @ (row[SL_QDOT_ARM] * scale) + k_a * err
             u[2:] = self._solve_arm(jac_a, twist, u0)
+        if stopped:
+            u, status = self._rest(u, point, pose, measurement.base_velocity)
+        else:
+            self._resting = False
         return self._finish(u, point, s_ref, status, dt)
 
 

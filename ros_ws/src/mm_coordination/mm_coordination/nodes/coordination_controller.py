@@ -43,7 +43,9 @@ from mm_coordination.nodes.convert import (
     table_from_msg,
 )
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.plan_wire import (
+    LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, plan_id, same_plan,
+)
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
@@ -99,6 +101,7 @@ class CoordinationControllerNode(Node):
         self.receiver = PlanReceiver()
         self.generation = -1
         self.estimate: Estimate | None = None
+        self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
         self.anchored = False
         self.t_last_cycle: float | None = None
         self.period_s = 1.0 / self.p["control_rate_hz"]  # the usual cycle period, smoothed [s]
@@ -167,9 +170,9 @@ class CoordinationControllerNode(Node):
     def on_reference(self, msg: Float64MultiArray) -> None:
         try:
             fields, rows, _ = table_from_msg(msg)
-            row = dict(zip(fields, rows[-1]))
+            row = {k: float(v) for k, v in zip(fields, rows[-1])}
             reason = REASONS[int(row["reason"])]
-            values = [row[k] for k in ("stamp", "s_star", "s_b", "s_a", "s_plan_end")]
+            values = [row[k] for k in ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "plan_t0")]
             if not all(math.isfinite(v) for v in values):
                 raise MessageError("non-finite value")
         except (MessageError, KeyError, IndexError, ValueError) as error:
@@ -179,6 +182,7 @@ class CoordinationControllerNode(Node):
             s_b=row["s_b"], s_a=row["s_a"], s_star=row["s_star"], reason=reason, s_end=row["s_plan_end"],
             t=row["stamp"], cost_b=0.0, cost_a=0.0,
         )
+        self.estimate_plan = row["plan_t0"]
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -217,14 +221,18 @@ class CoordinationControllerNode(Node):
         plan = self.receiver.plan
         if self.generation != self.receiver.generation:
             self.generation = self.receiver.generation
-            self.controller.reset()
+            self.controller.new_plan()
             self.anchored = False
-        if not self.anchored and len(plan) and (self.estimate is not None or self.p["method"] == "traditional"):
-            s0 = self.estimate.s_star if self.estimate is not None else 0.0
+        # An s* measured against another plan (the old one, after a motion_plan restart) would index
+        # this plan wrongly: until perceptive_reference reports on this plan there is no estimate.
+        estimate = self.estimate if same_plan(plan, self.estimate_plan) else None
+        if not self.anchored and len(plan) and (estimate is not None or self.p["method"] == "traditional"):
+            s0 = estimate.s_star if estimate is not None else 0.0
             self.state.anchor_distance(plan.at(min(s0, plan.s_end)).d)
             self.anchored = True
         measurement = self.state.measurement()
-        estimate = self.estimate if self.p["method"] != "traditional" else None
+        if self.p["method"] == "traditional":
+            estimate = None
         command = self.controller.step(plan, measurement, estimate, now, dt)
         if measurement is not None and not command.safe_stop:
             command = self.guard(command, measurement.base_pose, measurement.q_arm)
@@ -306,8 +314,10 @@ class CoordinationControllerNode(Node):
         if command is not None:
             values.update(s_ref=f"{command.s_ref:.4f}", v=f"{command.v:.4f}", omega=f"{command.omega:.4f}",
                           saturated=str(command.saturated).lower(), status=command.status)
-        if self.estimate is not None:
-            values.update(s_star=f"{self.estimate.s_star:.4f}", waiting_reason=self.estimate.reason)
+        if self.estimate is not None:  # s* and its plan: a restarted perceptive_reference resumes from them
+            values.update(s_star=repr(float(self.estimate.s_star)), s_star_plan_t0=repr(float(self.estimate_plan)),
+                          waiting_reason=self.estimate.reason)
+        values["plan_t0"] = repr(float(plan_id(self.receiver.plan)))
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -25,7 +25,7 @@ from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, same_plan
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.plan import PlanConfig, PlanGenerator
@@ -101,12 +101,14 @@ class MotionPlanNode(Node):
         try:
             fields, rows, _ = table_from_msg(msg)
             s_star = float(rows[-1][fields.index("s_star")])
+            plan_t0 = float(rows[-1][fields.index("plan_t0")])
         except (MessageError, ValueError, IndexError) as error:
             self.get_logger().error(f"perceptive_reference: {error}", throttle_duration_sec=1.0)
             return
-        if self.generator is not None:
-            if self.p["limit_backlog"]:
-                self.generator.set_progress(s_star)
+        # Only progress along this plan bounds its backlog (after a restart of this node the old
+        # plan's s* arrives until perceptive_reference has taken the new plan).
+        if self.generator is not None and self.p["limit_backlog"] and same_plan(self.generator.plan, plan_t0):
+            self.generator.set_progress(s_star)
 
     def world_twist(self, now: float) -> np.ndarray:
         if self.t_twist is None or now - self.t_twist > self.p["twist_timeout_s"]:

@@ -2,8 +2,13 @@
 
 Subscribes ``/mm/plan`` (transient-local: a restarted node gets the whole plan), ``/joint_states``
 and ``/odom``. Publishes ``/mm/perceptive_reference`` (std_msgs/Float64MultiArray, one row with the
-fields ``REFERENCE_FIELDS``; latched, so a restarted node or controller resumes from the last s*)
-and ``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
+fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
+``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
+
+Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
+last s*. It resumes from the last s* the controller received (``/mm/status`` keys ``s_star``,
+``s_star_plan_t0``), waiting up to ``resume_wait_s`` for it; without a live controller it
+recomputes s* from the measured EE over the whole plan.
 """
 
 from __future__ import annotations
@@ -21,16 +26,19 @@ from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import spin_node
-from mm_coordination.nodes.convert import MessageError, table_from_msg, table_msg
+from mm_coordination.nodes.convert import MessageError, table_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.plan_wire import (
+    LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, plan_id, same_plan,
+)
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig, SStarEstimator
 from mm_coordination.plan import SL_P_EE_W
 
 REFERENCE_TOPIC = "/mm/perceptive_reference"
-REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason")
+REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
+CONTROLLER_STATUS = "mm/coordination_controller"
 METHOD_TO_ESTIMATOR = {"perceptive": "compensated", "perceptive_paper": "paper", "traditional": "compensated"}
 
 PARAMS = [
@@ -43,6 +51,8 @@ PARAMS = [
               read_only=True),
     ParamSpec("window_back_s", 0.05, "search window behind the previous s [m]", 0.001, 10.0,
               read_only=True),
+    ParamSpec("resume_wait_s", 1.0, "joining a plan under way, wait this long for the controller's last "
+              "s* before recomputing s* from the measured EE alone [s]", 0.0, 10.0, read_only=True),
 ]
 
 
@@ -57,7 +67,8 @@ class PerceptiveReferenceNode(Node):
         self.state = MeasuredState(self.model.params.arm_joints)
         self.receiver = PlanReceiver()
         self.generation = -1
-        self.resume_s: float | None = None
+        self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
+        self.t_started: float | None = None
         self.estimator: SStarEstimator | None = None
         self.last_reason = "no_plan"
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC, LATCHED_QOS)
@@ -65,10 +76,8 @@ class PerceptiveReferenceNode(Node):
         self.create_subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
         self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
         self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
-        # Our own latched output: the last s* of a previous instance, to resume from after a restart.
-        self.resume_sub = self.create_subscription(
-            Float64MultiArray, REFERENCE_TOPIC, self.on_previous, LATCHED_QOS
-        )
+        # The last s* the controller received (it outlives a restart of this node).
+        self.resume_sub = self.create_subscription(DiagnosticArray, "/mm/status", self.on_controller_status, 10)
         self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
         self.create_timer(0.5, self.publish_status)
 
@@ -81,14 +90,17 @@ class PerceptiveReferenceNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def on_previous(self, msg: Float64MultiArray) -> None:
-        if self.estimator is None and self.resume_s is None:
+    def on_controller_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != CONTROLLER_STATUS:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
             try:
-                fields, rows, _ = table_from_msg(msg)
-                self.resume_s = float(rows[-1][fields.index("s_star")])
-            except (MessageError, ValueError, IndexError):
-                pass
-        self.destroy_subscription(self.resume_sub)
+                resume = (float(values["s_star_plan_t0"]), float(values["s_star"]))
+            except (KeyError, ValueError):
+                continue
+            if all(np.isfinite(resume)):
+                self.resume = resume
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -112,16 +124,16 @@ class PerceptiveReferenceNode(Node):
         mount = self.model.pose_arm_base_in_base
         estimator = SStarEstimator(self.receiver.plan, config, (mount.rotation, mount.translation))
         s0 = 0.0
-        if self.resume_s is not None and self.receiver.generation == 0:
-            s0 = min(self.resume_s, self.receiver.plan.s_end)
+        plan = self.receiver.plan
+        if self.resume is not None and same_plan(plan, self.resume[0]):
+            s0 = min(self.resume[1], plan.s_end)
             estimator.reset(s0)
-            self.get_logger().info(f"resuming from the last published s* = {s0:.4f} m")
-        elif len(self.receiver.plan) > 1:
-            # Started (or restarted) with a plan already under way and no latched s*: recompute s*
-            # from the measured outputs, once, over the whole plan (the EE sample nearest to the
-            # measured EE, ties to the largest s); later updates search a window around it.
+            self.get_logger().info(f"resuming from the controller's last s* = {s0:.4f} m")
+        elif len(plan) > 1:
+            # Joining a plan under way with no s* to resume from: recompute s* from the measured
+            # outputs, once, over the whole plan (the EE sample nearest to the measured EE, ties to
+            # the largest s); later updates search a window around it.
             pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
-            plan = self.receiver.plan
             distance = np.linalg.norm(plan.rows[:, SL_P_EE_W] - pose.translation, axis=1)
             best = np.flatnonzero(distance <= distance.min() + 1e-4)
             s0 = float(plan.s[best[-1]])
@@ -140,6 +152,13 @@ class PerceptiveReferenceNode(Node):
             self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)
             return
         if self.estimator is None or self.generation != self.receiver.generation:
+            if self.t_started is None:
+                self.t_started = now
+            resumable = self.resume is not None and same_plan(self.receiver.plan, self.resume[0])
+            under_way = self.receiver.plan.s_end > 1e-6  # else s* = 0 is known without asking
+            if under_way and not resumable and now - self.t_started < self.p["resume_wait_s"]:
+                self.last_reason = "waiting_for_resume"
+                return  # a plan under way: give the controller's last s* a moment to arrive
             self.estimator = self._make_estimator(measurement)
             self.generation = self.receiver.generation
         pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
@@ -149,7 +168,7 @@ class PerceptiveReferenceNode(Node):
         )
         self.last_reason = estimate.reason
         row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
-                         float(REASONS.index(estimate.reason))]])
+                         float(REASONS.index(estimate.reason)), plan_id(self.receiver.plan)]])
         self.pub.publish(table_msg(REFERENCE_FIELDS, row))
 
     def publish_status(self) -> None:

@@ -6,9 +6,15 @@ plan index of the chunk's first row. The topic is reliable + transient-local wit
 a node (re)started mid-run receives every chunk already published and rebuilds the whole plan.
 A chunk starting at index 0 whose first row differs from the plan held means a new plan (the
 motion_plan node restarted): the receiver starts over.
+
+A plan is named by its start time (``plan_id``, the ``t`` of row 0). The s* estimate carries the
+name of the plan it was measured against, so a node never applies an s* of an old plan to a new
+one (after a motion_plan restart the old s* would index the new plan metres too far).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -42,6 +48,16 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+def plan_id(plan: Plan) -> float:
+    """The plan's name: its start time [s] (NaN for an empty plan)."""
+    return float(plan.t[0]) if len(plan) else math.nan
+
+
+def same_plan(plan: Plan, name: float) -> bool:
+    """Whether ``name`` (an s* estimate's ``plan_t0``) names ``plan``."""
+    return len(plan) > 0 and abs(plan_id(plan) - name) <= 1e-9
 
 
 def plan_chunk_msg(plan: Plan, start: int, stop: int | None = None) -> Float64MultiArray:
