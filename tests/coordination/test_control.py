@@ -230,3 +230,24 @@ def test_rest_at_the_plan_end_is_exact_with_hysteresis(model: WholeBodyModel, pl
     assert cmd.status == "end_of_plan" and np.any(cmd.qdot_arm)
     with pytest.raises(ValueError):
         ControllerConfig(rest_position_m=0.01, rest_exit_position_m=0.005)
+
+
+def test_guarded_arm_makes_the_base_unstretch_it(model: WholeBodyModel, plan: Plan) -> None:
+    """When the singularity guard holds the arm, s* can stall: the base then drives toward the
+    EE (here: an arm reaching farther forward than planned) instead of waiting at its planned pose."""
+    i = 150
+    t = float(plan.rows[i, COL_T])
+    row = plan.rows[i]
+    q = row[SL_Q_ARM].copy()
+    q[3] -= 0.4  # elbow opened: the EE is farther out than planned
+    m = Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+    free = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
+    guarded = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
+    guarded.arm_guarded(True)
+    s = float(plan.s[i])
+    cmd_free = free.step(plan, m, estimate(s, t), t, 0.01)
+    cmd_guarded = guarded.step(plan, m, estimate(s, t), t, 0.01)
+    assert cmd_guarded.v > cmd_free.v + 0.02, (cmd_free.v, cmd_guarded.v)
+    guarded.arm_guarded(False)
+    again = guarded.step(plan, m, estimate(s, t), t + 0.01, 0.01)
+    assert abs(again.v - cmd_free.v) < 0.02

@@ -163,23 +163,43 @@ def _drive(probe: GraphProbe, seconds: float = 3.0) -> None:
                                    f"{status_values(probe.ctrl_status[-1])}, plan {status_values(probe.plan_status[-1])}")
 
 
-BASE_STOP_S = 1.5  # sim s from the event to the last non-zero base command (measured 0.5-0.9)
-ARM_STOP_S = 4.5  # ... to the last non-zero arm command (measured 1.9-3.3: it holds the EE while the base coasts)
+BASE_STOP_S = 1.5  # sim s from the event until the base command is zero for good (measured 0.5-0.9)
+ARM_REST_S = 4.0  # ... until every command is exactly zero for REST_QUIET_S (measured 1.9-3.3)
+REST_QUIET_S = 0.5
+WATCH_S = 6.0  # sim s watched after the event
+
+
+def _first_rest(probe: GraphProbe, since: float) -> float:
+    """Sim time after ``since`` from which base and arm commands are exactly zero for REST_QUIET_S."""
+    samples = sorted([(t, abs(m.linear.x) + abs(m.angular.z)) for t, m in probe.cmd if t >= since]
+                     + [(t, max(map(abs, m.velocity), default=0.0)) for t, m in probe.arm if t >= since])
+    start = None
+    for t, magnitude in samples:
+        if magnitude != 0.0:
+            start = None
+        elif start is None:
+            start = t
+        elif t - start >= REST_QUIET_S:
+            return start - since
+    return math.inf
 
 
 def _stop_figures(probe: GraphProbe, label: str, t0: float) -> None:
     """After the event the base stops first, the arm holds the EE while the base coasts to rest,
-    then every command is exactly zero (the controller's rest at the plan end)."""
+    then every command is exactly zero (the controller's rest at the plan end). Later the rest may
+    be broken only by small re-corrections (the EE drifting beyond 1 mm: the stand-in's base creeps)."""
     before = [abs(m.linear.x) + abs(m.angular.z) for t, m in probe.cmd if t0 - 0.5 <= t < t0]
     arm_before = [max(map(abs, m.velocity), default=0.0) for t, m in probe.arm if t0 - 0.5 <= t < t0]
-    base, arm = probe.stop_time(t0)
-    exact = [m for t, m in probe.cmd if t >= t0 + ARM_STOP_S]
-    exact_arm = [m for t, m in probe.arm if t >= t0 + ARM_STOP_S]
+    base, _ = probe.stop_time(t0)
+    rest = _first_rest(probe, t0)
+    after = [max(map(abs, m.velocity), default=0.0) for t, m in probe.arm if t >= t0 + rest]
+    moving = sum(1 for a in after if a != 0.0) / max(len(after), 1)
     print(f"{label}: base before {max(before):.4f}, arm before {max(arm_before):.4f}; base zero after "
-          f"{base:.2f} s, arm zero after {arm:.2f} s [sim]")
-    assert base <= BASE_STOP_S and arm <= ARM_STOP_S, (label, base, arm)
-    assert exact and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in exact), label
-    assert exact_arm and all(not any(m.velocity) for m in exact_arm), label
+          f"{base:.2f} s, all exactly zero after {rest:.2f} s; then {100 * moving:.0f} % re-correction "
+          f"cycles, peak {max(after, default=0.0):.4f} rad/s [sim]")
+    assert base <= BASE_STOP_S and rest <= ARM_REST_S, (label, base, rest)
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for t, m in probe.cmd if t >= t0 + rest), label
+    assert moving <= 0.2 and max(after, default=0.0) <= 0.05, (label, moving, max(after, default=0.0))
     assert probe.all_finite()
 
 
@@ -188,7 +208,7 @@ def test_case1_2_nan_joy_after_forward_stops_and_never_keeps_velocity(graph) -> 
     _drive(probe)
     probe.axes = [0.0, math.nan, 0.0, 0.0, 0.0, math.inf]
     t0 = probe.clock
-    probe.spin_sim(ARM_STOP_S + 1.0)
+    probe.spin_sim(WATCH_S)
     twists = [m for t, m in probe.twist if t >= t0 + 0.1]
     assert twists and all(m.twist.linear.y == 0.0 for m in twists), "NaN Joy kept the last twist"
     _stop_figures(probe, "case 2 NaN Joy", t0)
@@ -201,7 +221,7 @@ def test_case3_joy_publisher_gone_stops_the_robot_exactly(graph) -> None:
     _drive(probe)
     probe.axes = None  # the publisher goes silent (the process died)
     t0 = probe.clock
-    probe.spin_sim(ARM_STOP_S + 1.0)
+    probe.spin_sim(WATCH_S)
     _stop_figures(probe, "case 3 Joy silent", t0)
     assert status_values(probe.ctrl_status[-1]).get("status") == "at_rest"
 
@@ -211,7 +231,7 @@ def test_case4_deadman_released_with_puck_deflected_repeats_zeros(graph) -> None
     _drive(probe)
     probe.buttons = RELEASED  # puck still deflected
     t0 = probe.clock
-    probe.spin_sim(ARM_STOP_S + 1.0)
+    probe.spin_sim(WATCH_S)
     late = [m for t, m in probe.twist if t >= t0 + 0.1]
     assert len(late) > 50, "zeros must be repeated at the output rate, not sent once"
     assert all(m.twist.linear.y == 0.0 for m in late)
@@ -246,14 +266,25 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
               for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
     s_after = [s for t, s in probe.s_star if t >= t_restart]
+    # once the restarted estimate has settled (0.2 s of sim time after its first publication: a
+    # start from a low s* is caught up by the windowed search within a few updates)
+    first = min((t for t, _ in probe.s_star if t >= t_restart), default=t_restart)
+    s_settled = [s for t, s in probe.s_star if t >= first + 0.2] or s_after
     print(f"case 16 {name}: max base command slope after restart {dv:.2f} m/s^2, "
-          f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f}")
+          f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f} (settled from {min(s_settled):.3f})")
     assert dv < 5.0, f"{name}: the restart made the base command jump ({dv:.2f} m/s^2)"
     if name != "motion_plan":
-        assert min(s_after) >= s_before - 0.02, f"{name}: s* ran backwards after the restart"
-    if name == "perceptive_reference":  # from the s* the controller kept, not a search of the whole plan
+        assert min(s_settled) >= s_before - 0.02, f"{name}: s* ran backwards after the restart"
+    # s* advancing after the restart is not asserted: late in this shared sequence the arm can be
+    # stretched into the singularity guard, and then s* stalls whatever restarted (docs/safety.md,
+    # open point 2; test_case24_operator_drives_on_after_the_long_block).
+    if name == "perceptive_reference" and s_before > 0.05:  # a plan under way: resumed from the
+        # s* the controller kept, not from a search of the whole plan
         assert "resuming from the controller's last s*" in entry.log_path.read_text(), entry.log_tail()
     assert probe.all_finite()
+    values = status_values(probe.ctrl_status[-1])
+    print(f"  controller after the {name} restart: " + ", ".join(
+        f"{k} {values.get(k)}" for k in ("status", "s_ref", "s_star", "singularity", "condition_number")))
     probe.axes = None
     probe.spin_sim(1.0)
     _drive(probe, 3.0)  # recovery lasts: the operator can drive again
@@ -298,10 +329,11 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
     probe.spin_sim(6.0)  # the backlog drains
 
 
-@pytest.mark.xfail(strict=False, reason="open, intermittent (1 of 4 runs): after the long push against the "
-                   "blocked base (the base heading ~1.45 rad, the operator commanding along x, across it) "
-                   "s* stayed at 0.545 m after the block was removed; in 3 of 4 runs it moved on by "
-                   "0.25 m. The assertion message carries the controller status for the next diagnosis.")
+@pytest.mark.xfail(strict=False, reason="open, intermittent (stalled in 4 of 11 runs today): late in this "
+                   "shared sequence the arm can be stretched into the singularity guard (cond 2950-9530 "
+                   "measured); the guard slows or halts the arm, s_a and with it s* stall, and the governed "
+                   "base waits. The base now works to unstretch a guarded arm, which has not yet proven "
+                   "enough. The assertion message carries the controller status (docs/safety.md).")
 def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
     g, probe = graph
     s_before = probe.s_star[-1][1]

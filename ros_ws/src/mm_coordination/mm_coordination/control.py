@@ -305,6 +305,11 @@ class Controller:
             self._t_plan_end_changed = t_now
         return t_now - self._t_plan_end_changed >= self.config.rest_hold_s
 
+    def arm_guarded(self, guarded: bool) -> None:
+        """The singularity guard slowed or halted the arm in the last cycle (see the perceptive laws;
+        the traditional law moves base and arm as one and needs no hint)."""
+        del guarded
+
     def new_plan(self) -> None:
         """A new plan replaced the old one: forget the reference state, but keep the limiter's last
         command (the robot is still moving; the next commands ramp from there)."""
@@ -369,6 +374,12 @@ class Controller:
         if self._resting:
             return np.zeros_like(u), "at_rest"
         return u, "end_of_plan"
+
+    def _hold(self, plan: Plan, s_ref: float, dt: float) -> Command:
+        """The plan has not moved yet (no operator input since it began): there is nothing to
+        track, so the robot holds still with exact zeros instead of answering its settling sag."""
+        self._resting = True
+        return self._finish(np.zeros(self.model.n_u), plan.at(0.0, self._buf), s_ref, "at_rest", dt)
 
     def _stale(self, measurement: Measurement | None, t_now: float) -> bool:
         return measurement is None or not (t_now - measurement.t <= self.config.measurement_timeout_s)
@@ -495,6 +506,8 @@ class TraditionalController(Controller):
         if len(plan) == 0:
             return self._zero("no_plan")
         assert measurement is not None
+        if plan.s_end <= 0.0:
+            return self._hold(plan, 0.0, dt)
         point = plan.at_time(t_now, self._buf)
         kin = self.model.kinematics(measurement.base_pose, measurement.q_arm)
         pose = kin.pose_ee_in_world
@@ -540,6 +553,33 @@ class PerceptiveController(Controller):
         super().reset()
         self._resolver = RedundancyResolver(self.config.arm_resolver)
         self._s_ref: float | None = None
+        self._arm_guarded = False
+
+    def arm_guarded(self, guarded: bool) -> None:
+        """The singularity guard slowed or halted the arm in the last cycle (it runs after the law).
+
+        Then s_a, and with it s* and the governed reference, can stall: the base would wait at its
+        planned pose for an arm that cannot move. While guarded, the base instead works to bring the
+        EE back to where the plan has it relative to the base (see ``_centre_arm``).
+        """
+        self._arm_guarded = bool(guarded)
+
+    def _centre_arm(self, row: np.ndarray, base_pose: np.ndarray, p_ee: np.ndarray, v_ff: float,
+                    omega_ff: float) -> tuple[float, float]:
+        """Base law that unstretches the arm: drive along, and turn toward, the EE's offset from its
+        planned position in base_link (the compensating arm keeps the EE still meanwhile)."""
+        k_b = self.config.gain_base_per_s
+        theta = float(base_pose[2])
+        c, s_ = math.cos(theta), math.sin(theta)
+        dx, dy = float(p_ee[0] - base_pose[0]), float(p_ee[1] - base_pose[1])
+        x_meas, y_meas = c * dx + s_ * dy, -s_ * dx + c * dy  # measured EE in base_link
+        theta_d = float(row[COL_THETA])
+        c_d, s_d = math.cos(theta_d), math.sin(theta_d)
+        dx_d = float(row[SL_P_EE_W][0] - row[COL_BASE_X])
+        dy_d = float(row[SL_P_EE_W][1] - row[COL_BASE_Y])
+        x_plan, y_plan = c_d * dx_d + s_d * dy_d, -s_d * dx_d + c_d * dy_d  # planned EE in base_link
+        reach = max(math.hypot(x_meas, y_meas), 0.3)
+        return v_ff + k_b * (x_meas - x_plan), omega_ff + k_b * (y_meas - y_plan) / reach
 
     @property
     def s_ref(self) -> float | None:
@@ -594,6 +634,8 @@ class PerceptiveController(Controller):
         if not math.isfinite(float(measurement.base_pose.sum()) + float(measurement.q_arm.sum())
                              + float(measurement.base_velocity.sum()) + measurement.d + estimate.s_star):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
+        if plan.s_end <= 0.0:
+            return self._hold(plan, 0.0, dt)
         s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
         stopped = self._plan_stopped(plan, t_now) and status == "end_of_plan"
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
@@ -627,12 +669,14 @@ class PerceptiveController(Controller):
         else:  # eq. 16 on (d, theta), the seed's base law
             v = v_ff + k_b * (float(row[COL_D]) - measurement.d)
             omega = omega_ff + k_b * e_theta
-        ju_inv = self._ju_inv
-        u[0] = ju_inv[0] * v + ju_inv[1] * omega
-        u[1] = ju_inv[2] * v + ju_inv[3] * omega
         # arm: one FK + Jacobian pass; columns (v, omega) of J_b J_adm and the arm columns
         q = measurement.q_arm
         jac, pose = model._jacobian_and_pose(base_pose, q)
+        if self._arm_guarded:
+            v, omega = self._centre_arm(row, base_pose, pose.translation, v_ff, omega_ff)
+        ju_inv = self._ju_inv
+        u[0] = ju_inv[0] * v + ju_inv[1] * omega
+        u[1] = ju_inv[2] * v + ju_inv[3] * omega
         jac_arm = jac[:, model._arm_idx_v]
         u0 = row[SL_Q_ARM] - q
         # At the end of a stopped plan the base may rest off its planned pose (base_settle_m), so

@@ -433,8 +433,10 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        if rclpy.ok():  # a publish racing the shutdown of the context is not an error
+    except (RCLError, RuntimeError):
+        # A publish or a take racing the shutdown of the context is not an error (rclpy raises
+        # RuntimeError "Unable to convert call argument" from take_message then).
+        if rclpy.ok():
             raise
     finally:
         if node is not None:

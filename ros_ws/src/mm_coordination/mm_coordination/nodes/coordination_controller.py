@@ -51,6 +51,9 @@ from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
 from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_number, warn_discovery
 
+# Our copy of the plan may trail perceptive_reference's by a chunk (10 Hz) or two [m of s].
+PLAN_COPY_LAG_S = 0.05
+
 PARAMS = [
     ParamSpec("method", "perceptive", "control law", choices=CONTROL_METHODS, read_only=True),
     ParamSpec("trigger", "state", "run a cycle on each /joint_states ('state') or on a timer",
@@ -225,7 +228,13 @@ class CoordinationControllerNode(Node):
             self.anchored = False
         # An s* measured against another plan (the old one, after a motion_plan restart) would index
         # this plan wrongly: until perceptive_reference reports on this plan there is no estimate.
-        estimate = self.estimate if same_plan(plan, self.estimate_plan) else None
+        # Nor is there while our copy of the plan falls short of s* by more than a chunk or two (a
+        # restarted controller receives the plan's history in a burst): the reference would start
+        # far behind the robot.
+        estimate = self.estimate
+        if estimate is not None and not (same_plan(plan, self.estimate_plan)
+                                         and estimate.s_star <= plan.s_end + PLAN_COPY_LAG_S):
+            estimate = None
         if not self.anchored and len(plan) and (estimate is not None or self.p["method"] == "traditional"):
             s0 = estimate.s_star if estimate is not None else 0.0
             self.state.anchor_distance(plan.at(min(s0, plan.s_end)).d)
@@ -255,6 +264,7 @@ class CoordinationControllerNode(Node):
             cond_next = condition_number(self.model.jacobian_arm_world(base_pose, ahead))
         sing = self.singularity_guard.factor(cond_now, cond_next)
         self.singularity, self.condition = sing.state, sing.condition
+        self.controller.arm_guarded(sing.state != "ok")  # next cycle the base unstretches the arm
         if not verdict.stopped and sing.scale == 1.0:
             return command
         # Only the arm's motion into the singularity is scaled: the base stays free to carry the arm

@@ -6,6 +6,7 @@ import sys
 from typing import Callable, TypeVar
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -29,6 +30,11 @@ def spin_node(make_node: Callable[[], N], args: list[str] | None = None,
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (RCLError, RuntimeError):
+        # A publish or a take racing the shutdown of the context (Ctrl-C, SIGTERM) is not an error:
+        # rclpy then raises RuntimeError "Unable to convert call argument" from take_message.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             if on_exit is not None:

@@ -39,6 +39,7 @@ from mm_coordination.plan import SL_P_EE_W
 REFERENCE_TOPIC = "/mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
 CONTROLLER_STATUS = "mm/coordination_controller"
+FRESH_PLAN_S = 1.0  # s: a plan that began longer ago is joined under way (this node restarted)
 METHOD_TO_ESTIMATOR = {"perceptive": "compensated", "perceptive_paper": "paper", "traditional": "compensated"}
 
 PARAMS = [
@@ -68,6 +69,7 @@ class PerceptiveReferenceNode(Node):
         self.receiver = PlanReceiver()
         self.generation = -1
         self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
+        self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
         self.t_started: float | None = None
         self.estimator: SStarEstimator | None = None
         self.last_reason = "no_plan"
@@ -96,11 +98,29 @@ class PerceptiveReferenceNode(Node):
                 continue
             values = {kv.key: kv.value for kv in status.values}
             try:
+                self.controller_plan = (float(values["plan_t0"]), int(values["plan_samples"]))
+            except (KeyError, ValueError):
+                pass
+            try:
                 resume = (float(values["s_star_plan_t0"]), float(values["s_star"]))
             except (KeyError, ValueError):
-                continue
+                continue  # the controller has no s* yet
             if all(np.isfinite(resume)):
                 self.resume = resume
+
+    @staticmethod
+    def _joining(plan, now: float) -> bool:
+        """The plan began well before now: this node joins it under way (it restarted)."""
+        return now - plan_id(plan) > FRESH_PLAN_S
+
+    def _ready_to_join(self, plan) -> bool:
+        """The controller's last s* for this plan is known and our copy of the plan reaches it, or
+        (the controller has no s*) our copy is as long as the controller's."""
+        if self.resume is not None and same_plan(plan, self.resume[0]):
+            return plan.s_end >= self.resume[1]
+        if self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
+            return len(plan) >= self.controller_plan[1]
+        return False
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -129,7 +149,7 @@ class PerceptiveReferenceNode(Node):
             s0 = min(self.resume[1], plan.s_end)
             estimator.reset(s0)
             self.get_logger().info(f"resuming from the controller's last s* = {s0:.4f} m")
-        elif len(plan) > 1:
+        elif self._joining(plan, self.now_s()):
             # Joining a plan under way with no s* to resume from: recompute s* from the measured
             # outputs, once, over the whole plan (the EE sample nearest to the measured EE, ties to
             # the largest s); later updates search a window around it.
@@ -154,11 +174,14 @@ class PerceptiveReferenceNode(Node):
         if self.estimator is None or self.generation != self.receiver.generation:
             if self.t_started is None:
                 self.t_started = now
-            resumable = self.resume is not None and same_plan(self.receiver.plan, self.resume[0])
-            under_way = self.receiver.plan.s_end > 1e-6  # else s* = 0 is known without asking
-            if under_way and not resumable and now - self.t_started < self.p["resume_wait_s"]:
+            # Joining a plan under way (a restart): wait a moment for the controller's last s* and
+            # for the whole plan (its history arrives in a burst, so its length says nothing yet;
+            # its age does). A fresh plan starts at s* = 0 and needs nobody's word.
+            plan = self.receiver.plan
+            if (self._joining(plan, now) and not self._ready_to_join(plan)
+                    and now - self.t_started < self.p["resume_wait_s"]):
                 self.last_reason = "waiting_for_resume"
-                return  # a plan under way: give the controller's last s* a moment to arrive
+                return
             self.estimator = self._make_estimator(measurement)
             self.generation = self.receiver.generation
         pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
