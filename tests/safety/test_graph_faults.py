@@ -147,10 +147,9 @@ def test_case18_graph_start_up_before_any_joy_is_zero(graph) -> None:
     peak_base = max(abs(m.linear.x) + abs(m.angular.z) for _, m in probe.cmd)
     peak_arm = max(max(map(abs, m.velocity), default=0.0) for _, m in probe.arm)
     print(f"case 18: peak base {peak_base:.2e}, arm {peak_arm:.2e} before any Joy")
-    # Before any Joy the controller holds the start pose: the stand-in's arm sags ~0.5 mrad under
-    # gravity as it settles and the hold answers with feedback of up to ~1.1e-3 rad/s (measured).
-    hold = 2e-3  # m/s, rad/s
-    assert peak_base <= hold and peak_arm <= hold, f"a command before any Joy: base {peak_base:.2e}, arm {peak_arm:.2e}"
+    # Before any Joy the plan has not moved: nothing to track, so the commands are exactly zero
+    # (the stand-in's arm sags ~0.5 mrad as it settles; the controller does not chase that).
+    assert peak_base == 0.0 and peak_arm == 0.0, f"a command before any Joy: base {peak_base:.2e}, arm {peak_arm:.2e}"
     assert probe.all_finite()
     assert all(m.twist.linear.y == 0.0 for _, m in probe.twist)
 
