@@ -251,3 +251,20 @@ def test_guarded_arm_makes_the_base_unstretch_it(model: WholeBodyModel, plan: Pl
     guarded.arm_guarded(False)
     again = guarded.step(plan, m, estimate(s, t), t + 0.01, 0.01)
     assert abs(again.v - cmd_free.v) < 0.02
+
+
+def test_guarded_arm_does_not_scale_the_base_to_nothing(model: WholeBodyModel, plan: Plan) -> None:
+    """Near the singularity the arm's demand is huge; while guarded it is saturated on its own, so
+    the unstretching base command keeps its size (one common factor would shrink it to nothing)."""
+    i = 150
+    t = float(plan.rows[i, COL_T])
+    row = plan.rows[i]
+    q = row[SL_Q_ARM].copy()
+    q[3] = 1e-3  # elbow nearly straight: the arm is stretched
+    m = Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+    ctrl = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False, gain_ee_per_s=50.0))
+    ctrl.arm_guarded(True)
+    cmd = ctrl.step(plan, m, estimate(float(plan.s[i]), t), t, 0.01)
+    limits = velocity_limits(model)
+    assert np.all(np.abs(cmd.qdot_arm) <= limits[2:] + 1e-12)
+    assert abs(cmd.v) + abs(cmd.omega) > 0.02, (cmd.v, cmd.omega)

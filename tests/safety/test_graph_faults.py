@@ -328,10 +328,10 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
     probe.spin_sim(6.0)  # the backlog drains
 
 
-@pytest.mark.xfail(strict=False, reason="open, intermittent (stalled in 4 of 11 runs today): late in this "
-                   "shared sequence the arm can be stretched into the singularity guard (cond 2950-9530 "
-                   "measured); the guard slows or halts the arm, s_a and with it s* stall, and the governed "
-                   "base waits. The base now works to unstretch a guarded arm, which has not yet proven "
+@pytest.mark.xfail(strict=False, reason="open, intermittent (stalled in about half of today's runs): late in "
+                   "this shared sequence, most often right after the controller restart, the arm is "
+                   "stretched into the singularity guard (cond 2950-9530 measured); the guard slows or halts "
+                   "the arm, s_a and with it s* stall, and the governed base waits. The base now works to unstretch a guarded arm, which has not yet proven "
                    "enough. The assertion message carries the controller status (docs/safety.md).")
 def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
     g, probe = graph

@@ -720,6 +720,12 @@ class PerceptiveController(Controller):
             err[3:] = pin.log3(matrix_from_quat(row[SL_QUAT_EE_A]) @ rotation_a.T)
             twist = jac_a @ (row[SL_QDOT_ARM] * scale) + k_a * err
             u[2:] = self._solve_arm(jac_a, twist, u0)
+        if self._arm_guarded:
+            # Near the singularity the arm's demand blows up; one common saturation factor would then
+            # scale the unstretching base motion to nothing. The arm is saturated on its own first.
+            peak = float(np.max(np.abs(u[2:]) * self._inv_limits[2:]))
+            if peak > 1.0:
+                u[2:] /= peak
         if stopped:
             u, status = self._rest(u, point, pose, measurement.base_velocity)
         else:
