@@ -263,6 +263,12 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _in_heading_frame(theta: float, dx: float, dy: float) -> tuple[float, float]:
+    """A world-frame planar offset expressed in a frame of heading ``theta`` (forward, left)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 class Controller:
     """Common part: limits, safe state, acceleration limiting. Subclasses implement :meth:`step`.
 
@@ -333,6 +339,17 @@ class Controller:
             raise ValueError(f"sent command must be {self.model.n_u} finite values, got {u!r}")
         self._u_prev = u.copy()
 
+    def _base_twist(self, u_l: float, u_r: float) -> tuple[float, float]:
+        """(v, omega) of the wheel-side speeds (u_l, u_r)."""
+        j00, j01, j10, j11 = self._ju
+        return j00 * u_l + j01 * u_r, j10 * u_l + j11 * u_r
+
+    def _command(self, u: np.ndarray, p_ee: np.ndarray, quat_ee: np.ndarray, s_ref: float, status: str,
+                 saturated: bool, limited: bool) -> Command:
+        """A non-zero command from u (2 wheel sides + 7 arm joints); u is not modified afterwards."""
+        v, omega = self._base_twist(*u[:2].tolist())
+        return Command(v, omega, u[:2], u[2:], p_ee, quat_ee, s_ref, status, saturated, limited, False)
+
     def _zero(self, status: str, s_ref: float = 0.0) -> Command:
         self._u_prev = np.zeros(self.model.n_u)
         zero3 = np.zeros(3)
@@ -351,10 +368,8 @@ class Controller:
         if not np.any(u):
             return self._zero(status, s_ref)
         self._u_prev = u
-        j00, j01, j10, j11 = self._ju
-        u_l, u_r = u[:2].tolist()
-        return Command(j00 * u_l + j01 * u_r, j10 * u_l + j11 * u_r, u[:2], u[2:], np.zeros(3),
-                       np.array([0.0, 0.0, 0.0, 1.0]), s_ref, "braking: " + status, False, True, False)
+        return self._command(u, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), s_ref, "braking: " + status,
+                             False, True)
 
     def _rest(self, u: np.ndarray, point: PlanPoint, pose: pin.SE3, base_velocity: np.ndarray) -> tuple[np.ndarray, str]:
         """At the plan end: exactly zero once the robot has settled, so that a real drive with a
@@ -366,9 +381,8 @@ class Controller:
         if self._resting:
             self._resting = e_p <= cfg.rest_exit_position_m and e_r <= cfg.rest_exit_angle_rad
         else:
-            j00, j01, j10, j11 = self._ju
-            u_l, u_r = u[:2].tolist()
-            speed = max(abs(j00 * u_l + j01 * u_r), abs(j10 * u_l + j11 * u_r), float(np.abs(u[2:]).max()))
+            v, omega = self._base_twist(*u[:2].tolist())
+            speed = max(abs(v), abs(omega), float(np.abs(u[2:]).max()))
             self._resting = (speed <= cfg.rest_speed and float(np.abs(base_velocity).max()) <= cfg.rest_base_speed
                              and e_p <= cfg.rest_position_m and e_r <= cfg.rest_angle_rad)
         if self._resting:
@@ -403,12 +417,9 @@ class Controller:
         if not math.isfinite(peak):
             return np.zeros_like(u), 0.0
         factor = 1.0 / peak if peak > 1.0 else 1.0
-        j00, j01, j10, j11 = self._ju
         u_l, u_r = u[:2].tolist()
-        u_l *= factor
-        u_r *= factor
-        v = abs(j00 * u_l + j01 * u_r)
-        w = abs(j10 * u_l + j11 * u_r)
+        v, w = self._base_twist(u_l * factor, u_r * factor)
+        v, w = abs(v), abs(w)
         extra = 1.0
         if v > self._v_cap:
             extra = self._v_cap / v
@@ -421,11 +432,9 @@ class Controller:
         """The acceleration limits, from the previous command (one factor for the base, one for the arm)."""
         if not self.config.acceleration_limits:
             return u
-        j00, j01, j10, j11 = self._ju
         du = u - self._u_prev
-        du_l, du_r = du[:2].tolist()
-        dv = abs(j00 * du_l + j01 * du_r)
-        dw = abs(j10 * du_l + j11 * du_r)
+        dv, dw = self._base_twist(*du[:2].tolist())
+        dv, dw = abs(dv), abs(dw)
         k_base = 1.0
         if dv > self._a_lin * dt:
             k_base = self._a_lin * dt / dv
@@ -446,25 +455,12 @@ class Controller:
         limited_u = self._limit(u, dt)
         limited = limited_u is not u
         u = limited_u
-        j00, j01, j10, j11 = self._ju
         if not np.isfinite(u).all():
             return self._zero("invalid_command", s_ref)
         self._u_prev = u
-        u_l, u_r = u[:2].tolist()
         row = point.row.copy()  # the plan's buffer is reused by the next step
-        return Command(
-            j00 * u_l + j01 * u_r,
-            j10 * u_l + j11 * u_r,
-            u[:2],  # u is fresh every step and never modified afterwards: views are safe
-            u[2:],
-            row[SL_P_EE_W],
-            row[SL_QUAT_EE_W],
-            s_ref,
-            status,
-            saturated,
-            limited,
-            False,
-        )
+        # u is fresh every step and never modified afterwards: the command's views of it are safe
+        return self._command(u, row[SL_P_EE_W], row[SL_QUAT_EE_W], s_ref, status, saturated, limited)
 
     def step(
         self,
@@ -569,15 +565,10 @@ class PerceptiveController(Controller):
         """Base law that unstretches the arm: drive along, and turn toward, the EE's offset from its
         planned position in base_link (the compensating arm keeps the EE still meanwhile)."""
         k_b = self.config.gain_base_per_s
-        theta = float(base_pose[2])
-        c, s_ = math.cos(theta), math.sin(theta)
-        dx, dy = float(p_ee[0] - base_pose[0]), float(p_ee[1] - base_pose[1])
-        x_meas, y_meas = c * dx + s_ * dy, -s_ * dx + c * dy  # measured EE in base_link
-        theta_d = float(row[COL_THETA])
-        c_d, s_d = math.cos(theta_d), math.sin(theta_d)
-        dx_d = float(row[SL_P_EE_W][0] - row[COL_BASE_X])
-        dy_d = float(row[SL_P_EE_W][1] - row[COL_BASE_Y])
-        x_plan, y_plan = c_d * dx_d + s_d * dy_d, -s_d * dx_d + c_d * dy_d  # planned EE in base_link
+        x_meas, y_meas = _in_heading_frame(float(base_pose[2]), float(p_ee[0] - base_pose[0]),
+                                           float(p_ee[1] - base_pose[1]))  # measured EE in base_link
+        x_plan, y_plan = _in_heading_frame(float(row[COL_THETA]), float(row[SL_P_EE_W][0] - row[COL_BASE_X]),
+                                           float(row[SL_P_EE_W][1] - row[COL_BASE_Y]))  # planned EE
         reach = max(math.hypot(x_meas, y_meas), 0.3)
         return v_ff + k_b * (x_meas - x_plan), omega_ff + k_b * (y_meas - y_plan) / reach
 
@@ -656,11 +647,8 @@ class PerceptiveController(Controller):
             # Nonholonomic pose tracking of the planned (x, y, theta) (Kanayama et al. 1990): the
             # base also works off its lateral and longitudinal position error, so slip and lag do
             # not pile up into a base pose the arm can no longer reach around.
-            c, s_ = math.cos(float(base_pose[2])), math.sin(float(base_pose[2]))
-            dx = float(row[COL_BASE_X]) - float(base_pose[0])
-            dy = float(row[COL_BASE_Y]) - float(base_pose[1])
-            e_x = c * dx + s_ * dy
-            e_y = -s_ * dx + c * dy
+            e_x, e_y = _in_heading_frame(float(base_pose[2]), float(row[COL_BASE_X]) - float(base_pose[0]),
+                                         float(row[COL_BASE_Y]) - float(base_pose[1]))
             v = v_ff * math.cos(e_theta) + k_b * e_x
             omega = omega_ff + k_b * e_theta + cfg.gain_base_lateral_per_m2 * v_ff * e_y
             if stopped and math.hypot(e_x, e_y) <= cfg.base_settle_m \

@@ -11,9 +11,9 @@ A diagnostic_msgs/DiagnosticArray on ``/mm/teleop/status`` reports the state and
 from __future__ import annotations
 
 import dataclasses
+import sys
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import (
@@ -23,12 +23,12 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Joy
 
+from mm_coordination.nodes.lifecycle import spin_node
 from mm_coordination.teleop import TeleopConfig, TeleopFilter
 
 JOY_TOPIC = "/spacenav/joy"
@@ -197,20 +197,10 @@ class SpaceballTeleop(Node):
         self._status_pub.publish(array)
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """Entry point: ``ros2 run mm_coordination spaceball_teleop``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SpaceballTeleop()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return spin_node(SpaceballTeleop, args)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
