@@ -5,6 +5,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY ROS_STATIC_PEERS
 # One domain per shell run, so parallel runs on one machine never see each other.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"
+# A killed process's endpoints leave the graph after 3 s, not 20 (config/fastdds.xml).
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$MM_ROOT/ros_ws/src/mm_bringup/config/fastdds.xml}"
 export PYTHONDONTWRITEBYTECODE=1
 export MPLBACKEND=Agg
 MM_VENV="${MM_VENV:-$MM_ROOT/.venv}"

@@ -1,5 +1,6 @@
 """The full simulated graph (stand-in + the four coordination nodes), driven by a Joy stream
-from the test: cases 18, 1, 2, 3, 4, 24 and 16, sharing one graph (module scope).
+from the test: cases 18, 1, 2, 3, 4, 16, 24 and last the stand-in restart (16), sharing one graph
+(module scope).
 
 Every time below is sim time (``/clock``); wall-time limits only guard against hangs. Figures
 (stop times, backlog, memory) are printed with ``-s`` and recorded in docs/safety.md.
@@ -69,7 +70,7 @@ class GraphProbe(Probe):
         self.plan_status: list[DiagnosticArray] = []
         self.teleop_status: list[DiagnosticArray] = []
         self.ctrl_status: list[DiagnosticArray] = []
-        self.s_star: list[tuple[float, float]] = []
+        self.s_star: list[tuple[float, float, float]] = []  # (sim time, s*, plan_t0 of its plan)
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
         n.create_subscription(Twist, "/cmd_vel", lambda m: self.cmd.append((self.clock, m)), 200)
         n.create_subscription(JointState, "/arm/joint_velocity_command",
@@ -89,7 +90,8 @@ class GraphProbe(Probe):
 
     def _on_ref(self, msg: Float64MultiArray) -> None:
         fields, rows, _ = table_from_msg(msg)
-        self.s_star.append((self.clock, float(rows[-1][fields.index("s_star")])))
+        row = rows[-1]
+        self.s_star.append((self.clock, float(row[fields.index("s_star")]), float(row[fields.index("plan_t0")])))
 
     def send_joy(self) -> None:
         if self.axes is not None:
@@ -245,7 +247,7 @@ def test_case4_deadman_released_with_puck_deflected_repeats_zeros(graph) -> None
 def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     g, probe = graph
     _drive(probe, 3.0)
-    s_before = probe.s_star[-1][1]
+    _, s_before, plan_before = probe.s_star[-1]
     entry = g.nodes[name]
     entry.process.kill()
     entry.process.wait(10)
@@ -258,22 +260,27 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     g._spawn(entry)  # restart (the launcher's respawn path)
     t_restart = probe.clock
     assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()
-                            and any(t > t_restart + 0.2 for t, _ in probe.s_star), 60.0,
+                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0,
                             every=probe.send_joy, period_s=0.02), f"{name}: no recovery\n{entry.log_tail()}"
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
     dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
               for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
-    s_after = [s for t, s in probe.s_star if t >= t_restart]
+    s_after = [s for t, s, _ in probe.s_star if t >= t_restart]
     # once the restarted estimate has settled (0.2 s of sim time after its first publication: a
-    # start from a low s* is caught up by the windowed search within a few updates)
-    first = min((t for t, _ in probe.s_star if t >= t_restart), default=t_restart)
-    s_settled = [s for t, s in probe.s_star if t >= first + 0.2] or s_after
+    # start from a low s* is caught up by the windowed search within a few updates), on the plan
+    # held before the restart (an operator stop meanwhile, e.g. a Joy gap on these busy cores,
+    # begins a new plan with s* from 0)
+    first = min((t for t, *_ in probe.s_star if t >= t_restart), default=t_restart)
+    s_settled = [s for t, s, plan in probe.s_star if t >= first + 0.2 and plan == plan_before]
     print(f"case 16 {name}: max base command slope after restart {dv:.2f} m/s^2, "
-          f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f} (settled from {min(s_settled):.3f})")
+          f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f} (settled on the same plan from "
+          f"{min(s_settled, default=math.nan):.3f}; plans after the restart "
+          f"{len({plan for t, _, plan in probe.s_star if t >= t_restart})})")
     assert dv < 5.0, f"{name}: the restart made the base command jump ({dv:.2f} m/s^2)"
-    if name != "motion_plan":
-        assert min(s_settled) >= s_before - 0.02, f"{name}: s* ran backwards after the restart"
+    if name not in ("motion_plan", "spaceball_teleop"):  # those two begin a new plan (s* from 0): a
+        # new motion_plan has a plan of its own, and the teleop gone is an operator stop
+        assert min(s_settled, default=math.inf) >= s_before - 0.02, f"{name}: s* ran backwards after the restart"
     # s* advancing after the restart is not asserted: late in this shared sequence the arm can be
     # stretched into the singularity guard, and then s* stalls whatever restarted (docs/safety.md,
     # open point 2; test_case24_operator_drives_on_after_the_long_block).
@@ -335,10 +342,58 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
                    "enough. The assertion message carries the controller status (docs/safety.md).")
 def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
     g, probe = graph
-    s_before = probe.s_star[-1][1]
+    s_before = probe.s_star[-1][1]  # the operator stop at the end of the block began a new plan
     probe.axes, probe.buttons = AHEAD, HELD
     probe.spin_sim(4.0)
     probe.axes = None
     print(f"case 24: after unblocking, s* {s_before:.3f} -> {probe.s_star[-1][1]:.3f}")
     assert probe.s_star[-1][1] > s_before + 0.05, (
         f"stalled: controller {status_values(probe.ctrl_status[-1])}; plan {status_values(probe.plan_status[-1])}")
+
+
+COORDINATION_NODES = ("spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller")
+
+
+def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
+    """Last in the file, since it restarts the world: a restarted stand-in begins again at the
+    initial pose with sim time from 0. While it is dead, sim time stands still and nothing is
+    commanded; once it is back, every node starts over (its clock ran backwards), a new plan begins
+    at the robot as measured, s* is estimated along it from 0, and the operator drives again
+    without a command jump."""
+    g, probe = graph
+    _drive(probe, 3.0)
+    entry = g.nodes["pybullet_sim"]
+    t_old = probe.clock
+    entry.process.kill()
+    entry.process.wait(10)
+    n_cmd, n_arm = len(probe.cmd), len(probe.arm)
+    probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)  # wall time: sim time stands still
+    dead = [m for _, m in probe.cmd[n_cmd:]]
+    dead_arm = [m for _, m in probe.arm[n_arm:]]
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in dead[5:]), "commands while the robot is gone"
+    assert all(max(map(abs, m.velocity), default=0.0) == 0.0 for m in dead_arm[5:])
+    for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, probe.plan_status):
+        samples.clear()
+    g._spawn(entry)
+    assert probe.spin_until(lambda: probe.clock < t_old - 1.0 and entry.alive(), 60.0,
+                            every=probe.send_joy, period_s=0.02), f"no new sim time\n{entry.log_tail()}"
+    t_restart = probe.clock
+    assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and len(probe.s_star) > 10, 60.0,
+                            every=probe.send_joy, period_s=0.02), (
+        f"no recovery: controller {status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}")
+    probe.spin_sim(2.0)
+    cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
+    dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
+              for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
+    s_new = [s for t, s, _ in probe.s_star if t >= t_restart]
+    print(f"case 16 stand-in: sim time {t_old:.2f} -> {t_restart:.2f} s, max base command slope after "
+          f"restart {dv:.2f} m/s^2, s* along the new plan {min(s_new):.3f}..{max(s_new):.3f}")
+    assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2)"
+    assert min(s_new) < 0.02, "s* did not start over on the new plan"
+    assert max(s_new) > min(s_new) + 0.05, "the operator cannot drive after the stand-in restart"
+    assert probe.all_finite()
+    for name in COORDINATION_NODES:
+        log = g.nodes[name].log_path.read_text()
+        assert "the clock ran backwards" in log, f"{name} did not start over\n{g.nodes[name].log_tail()}"
+    probe.axes = None
+    probe.spin_sim(1.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -55,6 +56,24 @@ def test_case23_project_defaults_are_quiet_and_warnings_are_logged() -> None:
             lines.append(message)
 
     assert warn_discovery(Logger(), {**SAFE, "ROS_STATIC_PEERS": "h"}) and lines[0].startswith("DISCOVERY NOT")
+
+
+PROJECT_PROFILE = Path(__file__).resolve().parents[2] / "ros_ws/src/mm_bringup/config/fastdds.xml"
+
+
+def test_case23_the_project_lease_profile_is_quiet_and_any_other_profile_is_reported(tmp_path: Path) -> None:
+    assert discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROJECT_PROFILE)}) == []
+    peers = tmp_path / "peers.xml"
+    peers.write_text(PROJECT_PROFILE.read_text().replace(
+        "<builtin>", "<builtin><initialPeersList><locator><udpv4><address>10.0.0.2</address></udpv4>"
+        "</locator></initialPeersList>"))
+    problems = discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(peers)})
+    assert len(problems) == 1 and "initialPeersList" in problems[0] and "widen" in problems[0], problems
+    missing = discovery_warnings({**SAFE, "FASTDDS_DEFAULT_PROFILES_FILE": str(tmp_path / "none.xml")})
+    assert len(missing) == 1 and "cannot be read" in missing[0], missing
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<profiles><participant>")
+    assert "cannot be read" in discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(broken)})[0]
 
 
 def test_case13_publisher_count_rule() -> None:

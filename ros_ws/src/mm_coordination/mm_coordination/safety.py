@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -68,9 +69,35 @@ def discovery_warnings(env: Mapping[str, str]) -> list[str]:
                         + " (the default domain every ROS machine shares); use a project domain id")
     for name in ("CYCLONEDDS_URI", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
                  "FASTDDS_ENVIRONMENT_FILE", "NDDSHOME_QOS_PROFILES"):
-        if env.get(name, "").strip():
-            problems.append(f"{name} is set: a middleware profile may widen discovery (peers, interfaces)")
+        value = env.get(name, "").strip()
+        if not value:
+            continue
+        why = "may widen discovery (peers, interfaces)"
+        if name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+            why = fastdds_profile_problem(value) or ""
+        if why:
+            problems.append(f"{name} is set: a middleware profile {why}")
     return problems
+
+
+# The Fast DDS profile elements that cannot widen discovery: only a participant's lease (the
+# project's config/fastdds.xml). Anything else (peers, locators, interfaces, transports, discovery
+# servers) is reported.
+_LEASE_ONLY = {"profiles", "participant", "rtps", "builtin", "discovery_config", "leaseDuration",
+               "leaseAnnouncement", "sec", "nanosec"}
+
+
+def fastdds_profile_problem(path: str) -> str | None:
+    """Why the Fast DDS XML profile at ``path`` may widen discovery, or None if it sets only the
+    participant lease."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (OSError, ElementTree.ParseError) as error:
+        return f"cannot be read ({error.__class__.__name__}), so it may widen discovery"
+    extra = sorted({element.tag.rsplit("}", 1)[-1] for element in root.iter()} - _LEASE_ONLY)
+    if extra:
+        return f"sets {', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''}: it may widen discovery"
+    return None
 
 
 class _Logger(Protocol):

@@ -4,7 +4,8 @@
 measured base), ``perceptive_paper`` (the seed's decomposition) or ``traditional`` (time-indexed
 eq. 11-12). With ``trigger: state`` a cycle runs on every ``/joint_states`` message (lowest
 latency); with ``trigger: timer`` at ``control_rate_hz``. Either way a watchdog publishes zero
-commands when measurements, the plan or s* go stale, so the robot holds still.
+commands when measurements, the plan or s* go stale, so the robot holds still. When the clock runs
+backwards (the stand-in restarted), the node starts over as at start-up (zeros until a new plan).
 
 Time policy (one for all inputs): staleness is judged by *receive* time on the node clock (sim time
 under the stand-in); header stamps are carried through but never trusted for control.
@@ -35,7 +36,7 @@ from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.control import CONTROL_METHODS, Command, ControllerConfig, make_controller
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import (
     MessageError,
     joint_velocity_msg,
@@ -99,16 +100,10 @@ class CoordinationControllerNode(Node):
             measurement_timeout_s=self.p["measurement_timeout_s"],
             estimate_timeout_s=self.p["estimate_timeout_s"],
         )
-        self.controller = make_controller(self.p["method"], self.model, config)
-        self.state = MeasuredState(self.arm_joints)
+        self.config = config
         self.receiver = PlanReceiver()
-        self.generation = -1
-        self.estimate: Estimate | None = None
-        self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
-        self.anchored = False
-        self.t_last_cycle: float | None = None
-        self.period_s = 1.0 / self.p["control_rate_hz"]  # the usual cycle period, smoothed [s]
-        self.last: Command | None = None
+        self.start_over()
+        self.time_reset = on_time_reset(self, self.start_over)
         self.cycles = 0
         self.zero_cycles = 0
         warn_discovery(self.get_logger(), os.environ)
@@ -117,9 +112,6 @@ class CoordinationControllerNode(Node):
                                            self.p["joint_limit_braking_s"])
         self.singularity_guard = SingularityGuard(self.p["singularity_cond_slow"],
                                                   self.p["singularity_cond_halt"])
-        self.limit_joints: tuple[str, ...] = ()
-        self.singularity = "ok"
-        self.condition = float("nan")
         self.last_input_error = ""
         self.qos_problems: dict[str, str] = {}
         self.cmd_pub = self._publisher(Twist, "/cmd_vel")
@@ -139,6 +131,23 @@ class CoordinationControllerNode(Node):
         self._subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_reference, LATCHED_QOS)
         self.create_timer(1.0 / self.p["control_rate_hz"], self.on_timer)
         self.create_timer(self.p["status_period_s"], self.publish_status)
+
+    def start_over(self) -> None:
+        """The run's state as at start-up (a plan begun after a restart is kept): no estimate, no
+        measurement, limiter at rest."""
+        self.controller = make_controller(self.p["method"], self.model, self.config)
+        self.state = MeasuredState(self.arm_joints)
+        self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
+        self.generation = -1
+        self.estimate: Estimate | None = None
+        self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
+        self.anchored = False
+        self.t_last_cycle: float | None = None
+        self.period_s = 1.0 / self.p["control_rate_hz"]  # the usual cycle period, smoothed [s]
+        self.last: Command | None = None
+        self.limit_joints: tuple[str, ...] = ()
+        self.singularity = "ok"
+        self.condition = float("nan")
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -1,4 +1,5 @@
-"""The one ``main()`` body every node shares: init, spin, clean shutdown on Ctrl-C or SIGTERM."""
+"""What every node shares: the ``main()`` body (init, spin, clean shutdown on Ctrl-C or SIGTERM)
+and the reaction to its clock running backwards (the robot's stand-in restarted)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,33 @@ from typing import Callable, TypeVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 N = TypeVar("N", bound=Node)
+
+# Sim time only runs backwards when its source restarted (the stand-in's /clock starts at 0 again).
+BACKWARD_JUMP = Duration(nanoseconds=-1_000_000)  # 1 ms
+
+
+def on_time_reset(node: Node, start_over: Callable[[], None]) -> JumpHandle:
+    """Call ``start_over`` when the node's clock jumps backwards, after logging why.
+
+    Under sim time a backward jump means the stand-in restarted: its world (robot pose, arm, time)
+    is the initial one again, so every plan, estimate, filter and timestamp held from before
+    describes another world. The node starts over from the measured state, as at start-up.
+    Keep the returned handle: the callback lives as long as it does.
+    """
+    def after_jump(jump: TimeJump) -> None:
+        node.get_logger().warning(
+            f"the clock ran backwards by {-jump.delta.nanoseconds * 1e-9:.3f} s (the robot's stand-in "
+            "restarted): starting over from the measured state")
+        start_over()
+
+    threshold = JumpThreshold(min_forward=None, min_backward=BACKWARD_JUMP, on_clock_change=False)
+    return node.get_clock().create_jump_callback(threshold, post_callback=after_jump)
 
 
 def spin_node(make_node: Callable[[], N], args: list[str] | None = None,

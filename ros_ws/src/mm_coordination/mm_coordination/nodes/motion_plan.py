@@ -5,10 +5,17 @@ Subscribes ``/mm/ee_twist_desired`` (TwistStamped from spaceball_teleop), ``/joi
 progress s*, which bounds the backlog). Publishes the plan on ``/mm/plan`` in chunks (see
 plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. A twist older than
 ``twist_timeout_s`` counts as zero: the plan waits, it never extrapolates a stale command.
+
+Operator stop (mm_coordination.operator): when ``/mm/teleop/active`` (std_msgs/Bool from
+spaceball_teleop) turns false or stale, the plan ends at the robot: a new plan begins there and
+has not moved, so the robot brakes to rest within its acceleration limits instead of finishing
+the backlog; when the operator is back, the next plan begins at the robot again. When the
+clock runs backwards (the stand-in restarted), a new plan starts at the robot as measured then.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 
@@ -19,14 +26,15 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, same_plan
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, plan_id, same_plan
 from mm_coordination.nodes.state import MeasuredState
+from mm_coordination.operator import OperatorWatch
 from mm_coordination.safety import warn_discovery
 from mm_coordination.plan import PlanConfig, PlanGenerator
 
@@ -34,6 +42,9 @@ PARAMS = [
     ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
     ParamSpec("chunk_period_s", 0.1, "publish new plan rows this often [s]", 0.01, 5.0),
     ParamSpec("twist_timeout_s", 0.3, "an older desired twist counts as zero [s]", 0.01, 10.0),
+    ParamSpec("operator_timeout_s", 1.0, "no /mm/teleop/active for this long is an operator stop (the "
+              "teleop gone; the teleop itself reports a released deadman or a stale Joy at once) [s]",
+              0.05, 10.0),
     ParamSpec("characteristic_length_m", 0.3, "L: rotation weight in the path length s [m]", 0.01, 5.0,
               read_only=True),
     ParamSpec("max_lead_s", 0.3, "largest plan lead over the robot's s* before input is refused [m]",
@@ -54,8 +65,26 @@ class MotionPlanNode(Node):
         self.p = declare_parameters(self, PARAMS)
         warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
-        self.state = MeasuredState(self.model.params.arm_joints)
         self.generator: PlanGenerator | None = None
+        self.retired_plan = math.nan  # the name of the plan given up by the last start-over
+        self.start_over()
+        self.time_reset = on_time_reset(self, self.start_over)
+        self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
+        self.status_pub = self.create_publisher(DiagnosticArray, "/mm/motion_plan/status", 10)
+        self.create_subscription(TwistStamped, "/mm/ee_twist_desired", self.on_twist, 10)
+        self.create_subscription(Bool, "/mm/teleop/active", self.on_operator, 10)
+        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
+        self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_progress, LATCHED_QOS)
+        self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
+        self.create_timer(self.p["status_period_s"], self.publish_status)
+
+    def start_over(self) -> None:
+        """As at start-up: the next plan starts at the robot as measured from now on."""
+        if self.generator is not None:
+            self.retired_plan = plan_id(self.generator.plan)
+        self.state = MeasuredState(self.model.params.arm_joints)
+        self.generator = None
         self.published_rows = 0
         self.twist = np.zeros(6)
         self.twist_frame = "odom"
@@ -63,14 +92,18 @@ class MotionPlanNode(Node):
         self.t_last_push: float | None = None
         self.t_last_chunk = -1e9
         self.last_reason = "waiting_for_state"
-        self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/mm/motion_plan/status", 10)
-        self.create_subscription(TwistStamped, "/mm/ee_twist_desired", self.on_twist, 10)
-        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
-        self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_progress, LATCHED_QOS)
-        self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
-        self.create_timer(self.p["status_period_s"], self.publish_status)
+        self.operator = OperatorWatch(self.p["operator_timeout_s"])  # its times are of the old clock too
+
+    def end_plan(self, why: str) -> None:
+        """The plan held ends here: the next one begins at the robot as measured then."""
+        if self.generator is None:
+            return
+        self.retired_plan = plan_id(self.generator.plan)
+        self.get_logger().info(f"{why}: the plan ends at s = {self.generator.plan.s_end:.3f} m; the next "
+                               "begins at the robot")
+        self.generator = None
+        self.published_rows = 0
+        self.t_last_push = None
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -97,6 +130,9 @@ class MotionPlanNode(Node):
         self.twist_frame = msg.header.frame_id or "odom"
         self.t_twist = self.now_s()
 
+    def on_operator(self, msg: Bool) -> None:
+        self.operator.on_flag(msg.data, self.now_s())
+
     def on_progress(self, msg: Float64MultiArray) -> None:
         try:
             fields, rows, _ = table_from_msg(msg)
@@ -120,8 +156,15 @@ class MotionPlanNode(Node):
 
     def on_timer(self) -> None:
         now = self.now_s()
+        event = self.operator.step(now)
+        if event == "stop":  # stop where the robot is: never finish (or later catch up) the backlog
+            self.end_plan("operator stopped (deadman released, input stale or rejected, teleop gone)")
+        elif event == "start":  # the robot has stopped somewhat past the plan that ended it
+            self.end_plan("operator back")
         if self.generator is None:
-            if not self.state.ready:
+            # A plan is named by its start time: after a restart of sim time the new plan must not
+            # take the old one's name, or an s* of the old plan in flight would pass for the new.
+            if not self.state.ready or abs(now - self.retired_plan) <= 1e-6:
                 return
             config = PlanConfig(
                 characteristic_length_m=self.p["characteristic_length_m"],
@@ -171,6 +214,7 @@ class MotionPlanNode(Node):
                 samples=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
                 refused=str(gen.refused_count), holding=str(gen.holding).lower(),
             )
+        values["operator_stops"] = str(self.operator.stops)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -8,7 +8,8 @@ fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
 Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
 last s*. It resumes from the last s* the controller received (``/mm/status`` keys ``s_star``,
 ``s_star_plan_t0``), waiting up to ``resume_wait_s`` for it; without a live controller it
-recomputes s* from the measured EE over the whole plan.
+recomputes s* from the measured EE over the whole plan. When the clock runs backwards (the
+stand-in restarted), the node starts over as at start-up and estimates along the new plan.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import (
@@ -65,14 +66,9 @@ class PerceptiveReferenceNode(Node):
         self.p = declare_parameters(self, PARAMS)
         warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
-        self.state = MeasuredState(self.model.params.arm_joints)
         self.receiver = PlanReceiver()
-        self.generation = -1
-        self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
-        self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
-        self.t_started: float | None = None
-        self.estimator: SStarEstimator | None = None
-        self.last_reason = "no_plan"
+        self.start_over()
+        self.time_reset = on_time_reset(self, self.start_over)
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC, LATCHED_QOS)
         self.status_pub = self.create_publisher(DiagnosticArray, REFERENCE_TOPIC + "/status", 10)
         self.create_subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
@@ -82,6 +78,17 @@ class PerceptiveReferenceNode(Node):
         self.resume_sub = self.create_subscription(DiagnosticArray, "/mm/status", self.on_controller_status, 10)
         self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
         self.create_timer(0.5, self.publish_status)
+
+    def start_over(self) -> None:
+        """As at start-up (a plan begun after a restart is kept): no estimate, nothing to resume from."""
+        self.state = MeasuredState(self.model.params.arm_joints)
+        self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
+        self.generation = -1
+        self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
+        self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
+        self.t_started: float | None = None
+        self.estimator: SStarEstimator | None = None
+        self.last_reason = "no_plan"
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -72,6 +72,20 @@ class PlanReceiver:
         self.plan = Plan()
         self.generation = 0  # counts new plans (restarts of motion_plan)
 
+    def forget_plan_beyond(self, now_s: float) -> bool:
+        """Drop the plan held if it reaches past ``now_s`` [s]; returns whether it did.
+
+        After the clock ran backwards (the stand-in restarted, sim time began again) a plan made
+        before the jump ends in the future, while a new plan, begun after the jump, ends before
+        now: the nodes see the jump at different moments, so the new plan's first chunks may
+        already be here and must be kept.
+        """
+        if len(self.plan) and float(self.plan.t[-1]) > now_s + 1e-6:
+            self.plan = Plan()
+            self.generation += 1
+            return True
+        return False
+
     def add(self, msg: Float64MultiArray) -> int:
         """Take one chunk; returns the number of rows appended.
 

@@ -5,6 +5,8 @@ best-effort, depth-1 subscription (a 1 kHz flood is dropped by the middleware, n
 to the filter with their receipt time on the node clock (``use_sim_time`` honoured). A timer
 publishes the filter's output at ``rate_hz``: zero twists are repeated, not sent once, while the
 deadman is released, the input is stale or bad, or more than one node publishes on the Joy topic.
+With each twist, ``/mm/teleop/active`` (std_msgs/Bool) says whether it follows the puck; false
+ends the motion plan at the robot (an operator stop, see mm_coordination.operator).
 A diagnostic_msgs/DiagnosticArray on ``/mm/teleop/status`` reports the state and the counters.
 """
 
@@ -27,13 +29,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Joy
+from std_msgs.msg import Bool
 
-from mm_coordination.nodes.lifecycle import spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.teleop import TeleopConfig, TeleopFilter
 
 JOY_TOPIC = "/spacenav/joy"
 TWIST_TOPIC = "/mm/ee_twist_desired"
 STATUS_TOPIC = "/mm/teleop/status"
+ACTIVE_TOPIC = "/mm/teleop/active"
 
 _DEFAULTS = TeleopConfig()
 
@@ -97,6 +101,8 @@ class SpaceballTeleop(Node):
         self._values = {name: self.get_parameter(name).value for name in PARAMETERS}
         self._filter = TeleopFilter(config_from_values(self._values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # A restart of sim time leaves the filter's receipt times in the future: start from zero.
+        self._time_reset = on_time_reset(self, self._start_over)
 
         self._processed = 0
         self._lost = 0
@@ -107,6 +113,7 @@ class SpaceballTeleop(Node):
         events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
         self._sub = self.create_subscription(Joy, JOY_TOPIC, self._on_joy, qos, event_callbacks=events)
         self._twist_pub = self.create_publisher(TwistStamped, TWIST_TOPIC, 10)
+        self._active_pub = self.create_publisher(Bool, ACTIVE_TOPIC, 10)
         self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, 10)
         self._timer = self.create_timer(1.0 / self._values["rate_hz"], self._on_timer)
         self._status_timer = self.create_timer(1.0 / self._values["status_rate_hz"], self._publish_status)
@@ -138,6 +145,9 @@ class SpaceballTeleop(Node):
             self._status_timer = self.create_timer(1.0 / values["status_rate_hz"], self._publish_status)
         return SetParametersResult(successful=True)
 
+    def _start_over(self) -> None:
+        self._filter = TeleopFilter(config_from_values(self._values))
+
     # -------------------------------------------------------------- callbacks
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -168,6 +178,8 @@ class SpaceballTeleop(Node):
                 f"more than one publisher on {JOY_TOPIC}: motion refused", throttle_duration_sec=1.0
             )
         self._twist_pub.publish(msg)
+        # Whether the output follows the puck: false while stopped (deadman, stale, rejected input)
+        self._active_pub.publish(Bool(data=out.reason == "" and not self._multiple_publishers))
         self._published += 1
 
     def _publish_status(self) -> None:

@@ -1,0 +1,54 @@
+"""The plan on the wire: chunks rebuild the plan, a new plan starts over, and after the clock ran
+backwards only the plan of the world before the restart is dropped."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mm_coordination.nodes.convert import MessageError
+from mm_coordination.nodes.plan_wire import PlanReceiver, plan_chunk_msg, plan_id, same_plan
+from mm_coordination.plan import COL_S, COL_T, ROW_SIZE, Plan
+
+
+def _plan(t0: float, n: int, dt: float = 0.02) -> Plan:
+    rows = np.zeros((n, ROW_SIZE))
+    rows[:, COL_S] = 0.001 * np.arange(1, n + 1)
+    rows[:, COL_T] = t0 + dt * np.arange(n)
+    plan = Plan()
+    plan.append_rows(rows)
+    return plan
+
+
+def test_chunks_rebuild_the_plan_and_resent_rows_are_harmless() -> None:
+    plan, receiver = _plan(0.14, 30), PlanReceiver()
+    receiver.add(plan_chunk_msg(plan, 0, 10))
+    receiver.add(plan_chunk_msg(plan, 5, 20))  # overlaps: rows 5-9 again
+    receiver.add(plan_chunk_msg(plan, 20))
+    assert len(receiver.plan) == 30 and receiver.generation == 0
+    assert same_plan(receiver.plan, 0.14) and not same_plan(receiver.plan, 0.16)
+
+
+def test_a_gap_is_an_error_and_a_new_plan_starts_over() -> None:
+    receiver = PlanReceiver()
+    receiver.add(plan_chunk_msg(_plan(0.14, 30), 0, 10))
+    with pytest.raises(MessageError, match="gap"):
+        receiver.add(plan_chunk_msg(_plan(0.14, 30), 15))
+    receiver.add(plan_chunk_msg(_plan(0.9, 5), 0))  # motion_plan restarted
+    assert receiver.generation == 1 and plan_id(receiver.plan) == pytest.approx(0.9)
+
+
+def test_after_the_clock_ran_back_the_old_plan_goes_and_a_new_one_stays() -> None:
+    old = PlanReceiver()
+    old.add(plan_chunk_msg(_plan(0.14, 300), 0))  # made up to t = 6.12 s, before the restart
+    assert old.forget_plan_beyond(0.05)
+    assert len(old.plan) == 0 and old.generation == 1 and math.isnan(plan_id(old.plan))
+    # this node saw the jump after motion_plan had begun the new plan (t0 0.02) and sent chunks
+    new = PlanReceiver()
+    new.add(plan_chunk_msg(_plan(0.14, 300), 0))
+    new.add(plan_chunk_msg(_plan(0.02, 10), 0))
+    assert not new.forget_plan_beyond(0.5)
+    assert len(new.plan) == 10 and same_plan(new.plan, 0.02)
+    assert not PlanReceiver().forget_plan_beyond(0.0)  # nothing held: nothing to do
