@@ -124,3 +124,44 @@ def test_fallback_fk_agrees_with_the_default_fk() -> None:
     q = rng.uniform(-1.5, 1.5, 7)
     shift = fallback(np.array([0.7, -0.2, 0.4]), q)[:3] - fallback(np.array([0.0, 0.0, 0.4]), q)[:3]
     np.testing.assert_allclose(shift, [0.7, -0.2, 0.0], atol=1e-12)
+
+
+def test_plans_of_operator_stops_are_joined_each_cut_where_the_robot_left_it(tmp_path) -> None:
+    """Two plans (an operator stop between them): the first is cut just past the s* reached on it,
+    the second continues s; s* of each plan lands on the joined path."""
+    from mm_bringup import bagread
+    from mm_coordination.nodes.convert import table_msg
+    from mm_coordination.nodes.perceptive_reference import REFERENCE_FIELDS
+    from mm_coordination.nodes.plan_wire import PLAN_FIELDS, plan_chunk_msg
+    from mm_coordination.plan import Plan
+
+    def plan(t0: float, n: int, x0: float) -> Plan:
+        rows = np.zeros((n, len(PLAN_FIELDS)))
+        rows[:, PLAN_FIELDS.index("s")] = 0.01 * np.arange(n)
+        rows[:, PLAN_FIELDS.index("t")] = t0 + 0.1 * np.arange(n)
+        rows[:, PLAN_FIELDS.index("ee_x")] = x0 + 0.01 * np.arange(n)
+        rows[:, PLAN_FIELDS.index("ee_qw")] = 1.0
+        out = Plan()
+        out.append_rows(rows)
+        return out
+
+    first, second = plan(1.0, 30, 0.0), plan(5.0, 10, 0.105)  # the robot stopped at x = 0.105
+    messages = [bagread._Message(0, plan_chunk_msg(first, 0, 20)), bagread._Message(0, plan_chunk_msg(first, 20)),
+                bagread._Message(0, plan_chunk_msg(second, 0))]
+
+    def reference(stamp: float, s_star: float, plan_t0: float):
+        row = np.array([[stamp, s_star, s_star, s_star, 0.0, 0.0, plan_t0]])
+        return bagread._Message(int(stamp * 1e9), table_msg(REFERENCE_FIELDS, row))
+
+    refs = [reference(2.0, 0.05, 1.0), reference(3.0, 0.095, 1.0), reference(6.0, 0.02, 5.0)]
+    def clock(receive_ns: int) -> float:  # the rows carry stamps: not called
+        return receive_ns * 1e-9
+    reached = bagread._reached(refs, clock)
+    assert reached == {1.0: 0.095, 5.0: 0.02}
+    s, t, pose, offsets = bagread._plan(messages, tmp_path, reached)
+    assert len(s) == 11 + 10  # rows 0..10 of the first plan (s 0..0.10), all of the second
+    assert np.all(np.diff(s) > 0) and np.all(np.diff(t) > 0)
+    assert pose[10, 0] == pytest.approx(0.10) and pose[11, 0] == pytest.approx(0.105)
+    assert offsets[0] == (1.0, 0.0) and offsets[1][1] == pytest.approx(0.10 + 1e-6)
+    out = bagread._perceptive(refs, clock, np.array([2.0, 3.0, 6.0]), offsets)
+    assert out["s_star"].tolist() == pytest.approx([0.05, 0.095, 0.02 + 0.10 + 1e-6])

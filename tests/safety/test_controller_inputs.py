@@ -1,7 +1,7 @@
 """coordination_controller as a real process against a scripted world (plan, s*, joints, odom).
 
 Cases 9 (joint limit), 10 (singularity), 11 (stamp policy), 17 (bad /joint_states and /odom),
-18 (start-up with no input) and 23 (discovery warning at node start). The controller runs on the
+18 (start-up with no input), 23 (discovery warning at node start) and 16 (a base driver restart). The controller runs on the
 system clock here (no stand-in), so the world's stamps and the plan's times are wall time.
 """
 
@@ -288,3 +288,25 @@ def test_case17_bad_joint_states_and_odom_jumps_are_rejected(world: World) -> No
     assert "jumped" in world.last_status()["last_input_error"]
     assert "odom: position jumped" in world.proc.log()
     world.odom_x = 0.0
+
+
+def test_case16_base_driver_restart_holds_until_a_plan_begun_since(world: World) -> None:
+    """Last in the file (the odometry origin moves): a base driver restarted on wall time, with no
+    clock to run backwards. The state falls silent, then /odom begins again 1.2 m away (a wheel
+    odometry restarted at its origin). The controller takes the new pose, but holds still rather
+    than track the plan made in the old odometry frame; a plan begun since the restart is tracked."""
+    _good_motion(world)
+    world.run(0.5)
+    assert np.linalg.norm(world.arm_cmd()) > 0.01
+    world.spin_for(1.5)  # the driver is down: no /joint_states, no /odom
+    world.odom_x = 1.2
+    t_back = time.monotonic()
+    world.run(1.0)
+    late_cmd, late_arm = world.recent_outputs(t_back + 0.3)
+    assert late_arm and all(np.all(a == 0.0) for a in late_arm), "tracked a plan of the old frame"
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in late_cmd)
+    assert "odometry restarted" in world.proc.log()
+    assert world.last_status()["status"] == "no_plan", world.last_status()  # the old plan does not count
+    _good_motion(world)  # a plan begun now
+    world.run(0.8)
+    assert np.linalg.norm(world.arm_cmd()) > 0.01, world.last_status()

@@ -329,10 +329,14 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
         for n in names:
             assert rss1[n] - rss0[n] < 5.0, f"{n} memory grows: {rss0[n]:.1f} -> {rss1[n]:.1f} MB"
     finally:
-        probe.axes = None
+        probe.axes = None  # the operator lets go, then the obstacle goes
+        probe.spin_sim(1.0)
         future = probe.block.call_async(SetBool.Request(data=False))
         probe.spin_until(future.done, 10.0)
-    probe.spin_sim(6.0)  # the backlog drains
+    t_free = probe.clock
+    probe.spin_sim(6.0)
+    # the operator let go before the obstacle went: the backlog is dropped, never driven later
+    assert not probe.moving(t_free), "the robot drove the backlog after the operator had let go"
 
 
 @pytest.mark.xfail(strict=False, reason="open, intermittent (stalled in about half of today's runs): late in "

@@ -27,6 +27,11 @@ interpolated (NaN before the first message, held after the last), the desired po
 interpolated in position and taken from the nearest earlier message in orientation.
 
 The measured EE pose is the description's FK of (base pose, arm joints).
+
+Several plans (each operator stop, and each restart of motion_plan, begins a new one at the
+robot): the reference is their path joined, s continued from one to the next, each plan but the
+last cut just past the largest s* measured on it (the robot never drove the dropped rest); s*,
+s_b and s_a are put on the joined path through the ``plan_t0`` of each estimate.
 """
 
 from __future__ import annotations
@@ -268,13 +273,21 @@ def _labelled_rows(messages: list[_Message], clock: _Clock) -> tuple[np.ndarray,
     return np.array(times, dtype=float), rows
 
 
-def _perceptive(messages: list[_Message], clock: _Clock, t: np.ndarray) -> dict[str, np.ndarray]:
+def _perceptive(messages: list[_Message], clock: _Clock, t: np.ndarray,
+                offsets: list[tuple[float, float]] | None = None) -> dict[str, np.ndarray]:
+    """s*, s_b, s_a over t, on the joined path of :func:`_plan` (each value plus its plan's offset)."""
     out = {name: np.full(t.size, np.nan) for name in ("s_star", "s_b", "s_a")}
     times, rows = _labelled_rows(messages, clock)
     if not rows:
         return out
+    shift = np.zeros(len(rows))
+    if offsets and len(offsets) > 1:
+        names = np.array([name for name, _ in offsets])
+        for i, row in enumerate(rows):
+            match = np.flatnonzero(np.abs(names - row.get("plan_t0", math.nan)) <= 1e-9)
+            shift[i] = offsets[int(match[-1])][1] if match.size else math.nan
     for name in out:
-        values = np.array([row.get(name, np.nan) for row in rows])
+        values = np.array([row.get(name, np.nan) for row in rows]) + shift
         ok = np.isfinite(values)
         if np.count_nonzero(ok) == 0:
             continue
@@ -299,8 +312,14 @@ def _desired_pose(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.
     return out
 
 
-def _plan(messages: list[_Message], bag: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rows: dict[int, dict[str, float]] = {}
+def _plans(messages: list[_Message], bag: Path) -> list[list[dict[str, float]]]:
+    """The plans on the topic, in order, each as its rows by index.
+
+    A chunk at index 0 whose first row differs from the plan held begins a new plan (an operator
+    stop, a restart of motion_plan or of the stand-in), as in the nodes' PlanReceiver; re-sent
+    chunks of the same plan replace its rows.
+    """
+    plans: list[dict[int, dict[str, float]]] = []
     skipped = 0
     for m in messages:
         layout = m.msg.layout
@@ -314,19 +333,69 @@ def _plan(messages: list[_Message], bag: Path) -> tuple[np.ndarray, np.ndarray, 
             skipped += 1
             continue
         table = data[: n_rows * n_cols].reshape(n_rows, n_cols)
-        for r in range(n_rows):  # later chunks (a restart) replace earlier rows of the same index
-            rows[int(layout.data_offset) + r] = dict(zip(labels, table[r]))
+        first = int(layout.data_offset)
+        if not plans or (first == 0 and n_rows and 0 in plans[-1]
+                         and list(plans[-1][0].values()) != table[0].tolist()):
+            plans.append({})
+        for r in range(n_rows):
+            plans[-1][first + r] = dict(zip(labels, table[r]))
     if skipped:
         print(f"mm analyze: {bag}: skipped {skipped} malformed {PLAN_TOPIC} chunk(s)", file=sys.stderr)
-    if len(rows) < 2:
-        raise BagReadError(f"{bag}: topic {PLAN_TOPIC} holds fewer than 2 plan rows")
+    return [[rows[i] for i in sorted(rows)] for rows in plans if rows]
+
+
+def _plan_name(rows: list[dict[str, float]]) -> float:
+    return float(rows[0].get("t", math.nan))
+
+
+def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float]]]:
+    """The reference path: every plan of the run joined into one, s continued across them.
+
+    Args:
+        reached: The largest s* measured on each plan, by plan name (``plan_t0``). A plan that
+            another followed is cut just past it: an operator stop dropped the rest, which the
+            robot was never meant to drive.
+
+    Returns:
+        s, t, pose of the joined path and (plan name, s offset) for each plan.
+    """
+    plans = _plans(messages, bag)
+    if len(plans) > 1:
+        print(f"mm analyze: {bag}: {len(plans)} plans (operator stops or restarts): scored against "
+              "their path joined, each cut where the robot left it", file=sys.stderr)
     needed = ("s", "t", *_PLAN_POSE_FIELDS)
-    ordered = [rows[i] for i in sorted(rows)]
-    missing = sorted({name for row in ordered for name in needed if name not in row})
-    if missing:
-        raise BagReadError(f"{bag}: topic {PLAN_TOPIC} lacks the field(s) {missing}")
-    table = np.array([[row[name] for name in needed] for row in ordered])
-    return table[:, 0], table[:, 1], table[:, 2:]
+    joined: list[list[float]] = []
+    offsets: list[tuple[float, float]] = []
+    offset = 0.0
+    for k, ordered in enumerate(plans):
+        missing = sorted({name for row in ordered for name in needed if name not in row})
+        if missing:
+            raise BagReadError(f"{bag}: topic {PLAN_TOPIC} lacks the field(s) {missing}")
+        table = np.array([[row[name] for name in needed] for row in ordered])
+        name = _plan_name(ordered)
+        if k + 1 < len(plans) and name in reached:
+            table = table[: int(np.searchsorted(table[:, 0], reached[name], side="right")) + 1]
+        if joined:
+            offset = joined[-1][0] + 1e-6 - float(table[0, 0])
+        offsets.append((name, offset))
+        table[:, 0] += offset
+        joined.extend(table.tolist())
+    if len(joined) < 2:
+        raise BagReadError(f"{bag}: topic {PLAN_TOPIC} holds fewer than 2 plan rows")
+    table = np.array(joined)
+    return table[:, 0], table[:, 1], table[:, 2:], offsets
+
+
+def _reached(messages: list[_Message], clock: _Clock) -> dict[float, float]:
+    """The largest s* measured on each plan, by plan name."""
+    _, rows = _labelled_rows(messages, clock)
+    out: dict[float, float] = {}
+    for row in rows:
+        name, s_star = row.get("plan_t0", math.nan), row.get("s_star", math.nan)
+        if math.isfinite(name) and math.isfinite(s_star):
+            out[name] = max(out.get(name, -math.inf), s_star)
+    return out
 
 
 def _blocked_intervals(messages: list[_Message], clock: _Clock, t_end: float) -> list[BlockedInterval]:
@@ -430,8 +499,9 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     base = _base_pose(odom_msgs, clock, t)
     fk = fk if fk is not None else _default_fk()
     ee = np.array([fk(base[k], q_arm[k]) for k in range(t.size)])
-    ref_s, ref_t, ref_pose = _plan(plan_msgs, bag)
-    perceptive = _perceptive(messages.get(PERCEPTIVE_REFERENCE_TOPIC, []), clock, t)
+    reference = messages.get(PERCEPTIVE_REFERENCE_TOPIC, [])
+    ref_s, ref_t, ref_pose, offsets = _plan(plan_msgs, bag, _reached(reference, clock))
+    perceptive = _perceptive(reference, clock, t, offsets)
 
     info = read_run_info(bag)
     try:

@@ -50,6 +50,7 @@ from mm_coordination.nodes.plan_wire import (
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
+from mm_coordination.plan import Plan
 from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_number, warn_discovery
 
 # Our copy of the plan may trail perceptive_reference's by a chunk (10 Hz) or two [m of s].
@@ -231,6 +232,10 @@ class CoordinationControllerNode(Node):
         self.period_s += 0.05 * (min(dt, 10.0 * usual) - usual)
         dt = min(dt, 2.0 * usual)
         plan = self.receiver.plan
+        if len(plan) and not self.state.plan_in_frame(plan_id(plan)):
+            self.get_logger().warning("odometry restarted: holding still until a plan begun since then "
+                                      "arrives", throttle_duration_sec=1.0)
+            plan = Plan()  # made in the old odometry frame: nothing to track
         if self.generation != self.receiver.generation:
             self.generation = self.receiver.generation
             self.controller.new_plan()

@@ -115,10 +115,13 @@ class MotionPlanNode(Node):
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
     def on_odom(self, msg: Odometry) -> None:
+        restarts = self.state.odom_restarts
         try:
             self.state.on_odom(msg, self.now_s())
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
+        if self.state.odom_restarts != restarts:  # the old plan lies in the old odometry frame
+            self.end_plan("odometry restarted after a silence (a base driver restart)")
 
     def on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular

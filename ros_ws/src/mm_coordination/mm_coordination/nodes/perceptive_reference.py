@@ -174,6 +174,9 @@ class PerceptiveReferenceNode(Node):
         measurement = self.state.measurement()
         if measurement is None or len(self.receiver.plan) == 0:
             return
+        if not self.state.plan_in_frame(plan_id(self.receiver.plan)):  # odometry restarted
+            self.last_reason = "no_plan"
+            return
         if now - measurement.t > self.p["state_timeout_s"]:
             self.last_reason = "stale_measurement"
             self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)

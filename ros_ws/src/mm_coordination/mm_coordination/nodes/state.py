@@ -28,11 +28,27 @@ class MeasuredState:
     Args:
         arm_joints: Arm joint names, in model order.
         max_odom_jump_m: An odometry step longer than this is rejected as a jump [m].
+        odom_restart_gap_s: After a silence of /odom this long, a jumped pose is taken as the
+            odometry restarting (a base driver restarted: wheel odometry begins again at its
+            origin) rather than rejected; ``odom_restarts`` counts them [s].
+
+    Attributes:
+        odom_restarts: Odometry restarts taken so far. A node holding a plan made in the old
+            odometry frame must not track it any more (see :meth:`plan_in_frame`).
     """
 
-    def __init__(self, arm_joints: Sequence[str], max_odom_jump_m: float = 0.5) -> None:
+    # A plan named (begun) this long before the restart was seen here still counts as begun after
+    # it: motion_plan sees the same jumped message and begins its plan within a tick [s].
+    PLAN_SKEW_S = 0.1
+
+    def __init__(self, arm_joints: Sequence[str], max_odom_jump_m: float = 0.5,
+                 odom_restart_gap_s: float = 1.0) -> None:
         self.arm_joints = list(arm_joints)
         self.max_odom_jump_m = max_odom_jump_m
+        self.odom_restart_gap_s = odom_restart_gap_s
+        self.odom_restarts = 0
+        self.t_odom_restart = -math.inf  # receive time of the last restart [s]
+        self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one [s]
         self.q_arm: np.ndarray | None = None
         self.qdot_arm: np.ndarray | None = None
         self.base_pose: np.ndarray | None = None  # (x, y, θ unwrapped)
@@ -63,21 +79,37 @@ class MeasuredState:
         self.stamp_joints = stamp_to_s(msg.header.stamp)
 
     def on_odom(self, msg: Odometry, now_s: float) -> None:
-        """Raises MessageError on bad values or a jump (the state keeps its previous value)."""
+        """Raises MessageError on bad values or a jump (the state keeps its previous value).
+
+        A jump after a silence of ``odom_restart_gap_s`` is an odometry restart (taken, counted);
+        a jumped stream without a silence stays rejected, however long it lasts."""
+        silence = now_s - self._t_odom_seen
+        self._t_odom_seen = now_s
         pose, twist = base_from_odom(msg)
         if max(abs(pose[0]), abs(pose[1])) > MAX_ODOM_POSITION_M:
             raise MessageError(f"odom: position ({pose[0]:.3g}, {pose[1]:.3g}) m is beyond "
                                f"{MAX_ODOM_POSITION_M:g} m from the origin")
         if self.base_pose is not None:
             jump = math.hypot(pose[0] - self.base_pose[0], pose[1] - self.base_pose[1])
-            if jump > self.max_odom_jump_m:
+            if jump > self.max_odom_jump_m and silence < self.odom_restart_gap_s:
                 raise MessageError(f"odom: position jumped {jump:.3f} m in one message")
-            previous = self.base_pose[2]
-            pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
+            if jump > self.max_odom_jump_m:  # after a silence: the odometry restarted
+                self.odom_restarts += 1
+                self.t_odom_restart = now_s
+                self._distance = TravelledDistance(self._distance.d)
+            else:
+                previous = self.base_pose[2]
+                pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
         self.base_pose = pose
         self.base_velocity = twist
         self.t_odom = now_s
         self._distance.update_from_pose(pose)
+
+    def plan_in_frame(self, plan_t0: float) -> bool:
+        """Whether the plan named ``plan_t0`` (its start time, this node's clock) is in the current
+        odometry frame: it began after the last odometry restart (or there was none). A plan's
+        position cannot tell: wheel odometry restarts at the origin, where the old plan began too."""
+        return plan_t0 >= self.t_odom_restart - self.PLAN_SKEW_S
 
     def measurement(self) -> Measurement | None:
         """The controller's view, timed by the older of the two sources; None until both arrived."""

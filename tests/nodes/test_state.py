@@ -1,0 +1,47 @@
+"""The measured state: odometry jumps are rejected, unless after a silence (a driver restart)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from nav_msgs.msg import Odometry
+
+from mm_coordination.model import WholeBodyModel
+from mm_coordination.nodes.convert import MessageError
+from mm_coordination.nodes.state import MeasuredState
+
+ARM = WholeBodyModel().params.arm_joints
+
+
+def _odom(x: float, yaw: float = 0.0) -> Odometry:
+    msg = Odometry()
+    msg.pose.pose.position.x = x
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    return msg
+
+
+def test_a_jumped_stream_stays_rejected_however_long_it_lasts() -> None:
+    state = MeasuredState(ARM)
+    state.on_odom(_odom(1.5), 0.0)
+    for k in range(1, 300):  # 3 s of a 2 m jump at 100 Hz: never a silence
+        with pytest.raises(MessageError, match="jumped"):
+            state.on_odom(_odom(3.5), 0.01 * k)
+    assert state.base_pose[0] == 1.5 and state.odom_restarts == 0
+    assert state.plan_in_frame(-100.0)  # no restart: every plan is in the frame
+
+
+def test_a_jump_after_a_silence_is_an_odometry_restart() -> None:
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    state.on_odom(_odom(1.5, yaw=3.0), 0.0)
+    state.on_odom(_odom(1.6, yaw=-3.0), 0.01)  # small steps: yaw stays unwrapped (continuous)
+    assert state.base_pose[2] == pytest.approx(2.0 * math.pi - 3.0)
+    with pytest.raises(MessageError):
+        state.on_odom(_odom(0.0), 0.9)  # 0.89 s of silence: still a jump
+    state.on_odom(_odom(0.0, yaw=0.1), 2.0)  # the driver restarted at its origin
+    assert state.odom_restarts == 1 and state.t_odom_restart == 2.0
+    assert state.base_pose.tolist() == pytest.approx([0.0, 0.0, 0.1])  # taken as is, not unwrapped
+    assert not state.plan_in_frame(0.5)  # begun in the old frame (even at the same place)
+    assert state.plan_in_frame(1.95) and state.plan_in_frame(2.02)  # begun with the restart
+    state.on_odom(_odom(0.01), 2.01)
+    assert state.odom_restarts == 1
