@@ -137,8 +137,9 @@ def test_launch_file_compiles_and_builds_one_node_per_enabled_entry(tmp_path: Pa
 
     fakes = {
         "launch": {"LaunchDescription": Recorder},
-        "launch.actions": {"DeclareLaunchArgument": Recorder, "OpaqueFunction": Recorder, "Shutdown": Recorder},
-        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration},
+        "launch.actions": {"DeclareLaunchArgument": Recorder, "OpaqueFunction": Recorder, "Shutdown": Recorder,
+                           "SetEnvironmentVariable": Recorder},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration, "EnvironmentVariable": Recorder},
         "launch_ros": {},
         "launch_ros.actions": {"Node": Recorder},
     }
@@ -149,8 +150,12 @@ def test_launch_file_compiles_and_builds_one_node_per_enabled_entry(tmp_path: Pa
     namespace: dict = {}
     exec(compile(launch_file.read_text(), str(launch_file), "exec"), namespace)  # noqa: S102 - our own file
     description = namespace["generate_launch_description"]()
-    declare, opaque = description.args[0]
+    declare, lease, opaque = description.args[0]
     assert declare.kwargs["default_value"].endswith("graph_sim.yaml")
+    # the 3 s participant lease of config/fastdds.xml, unless the user set a profile already
+    name, value = lease.args
+    assert name == "FASTRTPS_DEFAULT_PROFILES_FILE" and value.args == (name,)
+    assert Path(value.kwargs["default_value"]).name == "fastdds.xml" and Path(value.kwargs["default_value"]).is_file()
     path = _write(tmp_path, {"nodes": [dict(NODE, required=True), dict(NODE, name="off", enabled=False),
                                        dict(NODE, name="other")]})
     nodes = opaque.kwargs["function"]({"config": str(path)})

@@ -339,11 +339,12 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
     assert not probe.moving(t_free), "the robot drove the backlog after the operator had let go"
 
 
-@pytest.mark.xfail(strict=False, reason="open, intermittent (stalled in about half of today's runs): late in "
-                   "this shared sequence, most often right after the controller restart, the arm is "
-                   "stretched into the singularity guard (cond 2950-9530 measured); the guard slows or halts "
-                   "the arm, s_a and with it s* stall, and the governed base waits. The base now works to unstretch a guarded arm, which has not yet proven "
-                   "enough. The assertion message carries the controller status (docs/safety.md).")
+@pytest.mark.xfail(strict=False, reason="open point 1 of docs/safety.md: in the previous session the arm "
+                   "was stretched into the singularity guard late in this shared sequence (about half of the "
+                   "runs; cond 2950-9530), and s* stalled. Passed in all 8 runs on 2026-12-13 (2 of them before "
+                   "the 3 s lease, which ends a 20 s motion refusal after the controller restart, and the "
+                   "operator stop, which drops the backlog); kept non-strict until the cause is shown to be "
+                   "gone (the assertion carries the controller status).")
 def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
     g, probe = graph
     s_before = probe.s_star[-1][1]  # the operator stop at the end of the block began a new plan
