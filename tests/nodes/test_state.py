@@ -1,4 +1,4 @@
-"""The measured state: odometry jumps are rejected, unless after a silence (a driver restart)."""
+"""The measured state: odometry jumps are rejected; the first pose after a silence is a driver restart."""
 
 from __future__ import annotations
 
@@ -31,8 +31,14 @@ def test_a_jumped_stream_stays_rejected_however_long_it_lasts() -> None:
     assert state.plan_in_frame(-100.0)  # no restart: every plan is in the frame
 
 
+def _stream(state: MeasuredState, x: float, t0: float, n: int = 10) -> None:
+    for k in range(n):
+        state.on_odom(_odom(x), t0 + 0.01 * k)
+
+
 def test_a_jump_after_a_silence_is_an_odometry_restart() -> None:
     state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    _stream(state, 1.5, -0.2)
     state.on_odom(_odom(1.5, yaw=3.0), 0.0)
     state.on_odom(_odom(1.6, yaw=-3.0), 0.01)  # small steps: yaw stays unwrapped (continuous)
     assert state.base_pose[2] == pytest.approx(2.0 * math.pi - 3.0)
@@ -41,7 +47,23 @@ def test_a_jump_after_a_silence_is_an_odometry_restart() -> None:
     state.on_odom(_odom(0.0, yaw=0.1), 2.0)  # the driver restarted at its origin
     assert state.odom_restarts == 1 and state.t_odom_restart == 2.0
     assert state.base_pose.tolist() == pytest.approx([0.0, 0.0, 0.1])  # taken as is, not unwrapped
-    assert not state.plan_in_frame(0.5)  # begun in the old frame (even at the same place)
-    assert state.plan_in_frame(1.95) and state.plan_in_frame(2.02)  # begun with the restart
+    assert not state.plan_in_frame(1.0)  # begun in the old frame (even at the same place)
+    assert state.plan_in_frame(1.6) and state.plan_in_frame(2.02)  # begun with the restart (late seen here)
     state.on_odom(_odom(0.01), 2.01)
     assert state.odom_restarts == 1
+
+
+def test_any_pose_after_a_silence_is_a_restart_even_without_a_jump() -> None:
+    """A robot near its odometry origin: the restart's jump is small, the old frame gone all the same."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    _stream(state, 0.2, 0.0)
+    state.on_odom(_odom(0.0), 1.5)
+    assert state.odom_restarts == 1 and not state.plan_in_frame(0.0)
+
+
+def test_a_lone_message_before_the_stream_is_no_restart() -> None:
+    """A driver (the stand-in) that publishes once at start-up, then waits before its stream."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    state.on_odom(_odom(0.0), 0.0)
+    _stream(state, 0.0, 3.0)
+    assert state.odom_restarts == 0

@@ -28,9 +28,9 @@ class MeasuredState:
     Args:
         arm_joints: Arm joint names, in model order.
         max_odom_jump_m: An odometry step longer than this is rejected as a jump [m].
-        odom_restart_gap_s: After a silence of /odom this long, a jumped pose is taken as the
-            odometry restarting (a base driver restarted: wheel odometry begins again at its
-            origin) rather than rejected; ``odom_restarts`` counts them [s].
+        odom_restart_gap_s: After a silence of /odom this long, the next pose is taken as the
+            odometry restarting (a base driver restarted: wheel odometry may begin again at its
+            origin, by a jump of any size), not checked for a jump; ``odom_restarts`` counts them [s].
 
     Attributes:
         odom_restarts: Odometry restarts taken so far. A node holding a plan made in the old
@@ -38,8 +38,12 @@ class MeasuredState:
     """
 
     # A plan named (begun) this long before the restart was seen here still counts as begun after
-    # it: motion_plan sees the same jumped message and begins its plan within a tick [s].
-    PLAN_SKEW_S = 0.1
+    # it: motion_plan sees the same message and begins its plan within a tick, but either node may
+    # take it late on a loaded machine. Less than the silence, so the old plan never counts [s].
+    PLAN_SKEW_S = 0.5
+    # A silence ends a stream: before it at least this many messages arrived. A driver that sends
+    # one message at start-up and then waits is not restarting when its stream begins.
+    STREAM_MIN_MESSAGES = 10
 
     def __init__(self, arm_joints: Sequence[str], max_odom_jump_m: float = 0.5,
                  odom_restart_gap_s: float = 1.0) -> None:
@@ -49,6 +53,7 @@ class MeasuredState:
         self.odom_restarts = 0
         self.t_odom_restart = -math.inf  # receive time of the last restart [s]
         self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one [s]
+        self._odom_streak = 0  # /odom messages since the last silence
         self.q_arm: np.ndarray | None = None
         self.qdot_arm: np.ndarray | None = None
         self.base_pose: np.ndarray | None = None  # (x, y, θ unwrapped)
@@ -81,25 +86,29 @@ class MeasuredState:
     def on_odom(self, msg: Odometry, now_s: float) -> None:
         """Raises MessageError on bad values or a jump (the state keeps its previous value).
 
-        A jump after a silence of ``odom_restart_gap_s`` is an odometry restart (taken, counted);
-        a jumped stream without a silence stays rejected, however long it lasts."""
+        The first pose after a silence of ``odom_restart_gap_s`` that ended a stream is an odometry
+        restart (taken, counted: the plans held lie in the old frame); a jumped stream without a
+        silence stays rejected, however long it lasts."""
         silence = now_s - self._t_odom_seen
         self._t_odom_seen = now_s
+        restarted = silence >= self.odom_restart_gap_s and self._odom_streak >= self.STREAM_MIN_MESSAGES
+        self._odom_streak = 1 if silence >= self.odom_restart_gap_s else self._odom_streak + 1
         pose, twist = base_from_odom(msg)
         if max(abs(pose[0]), abs(pose[1])) > MAX_ODOM_POSITION_M:
             raise MessageError(f"odom: position ({pose[0]:.3g}, {pose[1]:.3g}) m is beyond "
                                f"{MAX_ODOM_POSITION_M:g} m from the origin")
-        if self.base_pose is not None:
+        if self.base_pose is not None and restarted:
+            # The odometry restarted. Its jump may be small (a robot near its odometry origin):
+            # whatever it is, the old frame is gone.
+            self.odom_restarts += 1
+            self.t_odom_restart = now_s
+            self._distance = TravelledDistance(self._distance.d)
+        elif self.base_pose is not None:
             jump = math.hypot(pose[0] - self.base_pose[0], pose[1] - self.base_pose[1])
-            if jump > self.max_odom_jump_m and silence < self.odom_restart_gap_s:
+            if jump > self.max_odom_jump_m:
                 raise MessageError(f"odom: position jumped {jump:.3f} m in one message")
-            if jump > self.max_odom_jump_m:  # after a silence: the odometry restarted
-                self.odom_restarts += 1
-                self.t_odom_restart = now_s
-                self._distance = TravelledDistance(self._distance.d)
-            else:
-                previous = self.base_pose[2]
-                pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
+            previous = self.base_pose[2]
+            pose[2] = previous + math.remainder(pose[2] - previous, 2.0 * math.pi)
         self.base_pose = pose
         self.base_velocity = twist
         self.t_odom = now_s

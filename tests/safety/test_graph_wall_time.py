@@ -1,0 +1,85 @@
+"""The simulated graph on wall time, as on a real robot: a base driver restart (case 16).
+
+With ``use_sim_time: false`` no clock runs backwards when the stand-in is killed and restarted: it
+looks like a robot whose drivers went down and came back, odometry starting again at its origin.
+The graph holds still while the state is missing, takes the first pose after the silence as an
+odometry restart (``MeasuredState.odom_restart_gap_s``), begins a new plan at the robot, and the
+operator drives on. Times below are the stand-in's /clock, which restarts with it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import Twist  # noqa: E402
+
+from mm_bringup.graph_config import parse_graph_config  # noqa: E402
+from mm_bringup.launcher import Graph, default_config_path  # noqa: E402
+from tests.safety.conftest import node_env, status_values  # noqa: E402
+from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe  # noqa: E402
+
+
+def _wall_time_graph(tmp: Path):
+    data = yaml.safe_load(default_config_path().read_text())
+    g = data["graph"]
+    g["use_sim_time"] = False
+    g["nodes"] = [n for n in g["nodes"] if n["name"] != "joy_player"]
+    for n in g["nodes"]:
+        n["required"] = False
+        n["respawn"] = False
+        if n["name"] == "spaceball_teleop":
+            n["parameters"] = {"deadman": "hold", "deadman_button": 0}
+        if n["name"] == "pybullet_sim":
+            n["parameters"] = {"real_time_factor": 1.0, "status_rate_hz": 5.0}
+    return parse_graph_config(data, tmp / "graph_wall_time.yaml")
+
+
+def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Path) -> None:
+    graph = Graph(_wall_time_graph(tmp_path), log_dir=tmp_path / "logs", env=node_env())
+    graph.start()
+    probe = GraphProbe()
+    wall_cmd: list[tuple[float, Twist]] = []  # receive times on the wall clock, which the nodes run on
+    probe.node.create_subscription(Twist, "/cmd_vel", lambda m: wall_cmd.append((time.monotonic(), m)), 200)
+    try:
+        graph.wait_ready(60.0)
+        assert probe.spin_until(lambda: len(probe.cmd) > 5, 60.0), "no /cmd_vel"
+        probe.axes, probe.buttons = FORWARD, HELD
+        assert probe.spin_until(lambda: bool(probe.s_star) and probe.s_star[-1][1] > 0.1, 60.0,
+                                every=probe.send_joy, period_s=0.02), "the operator cannot drive"
+        plan_before = probe.s_star[-1][2]
+        entry = graph.nodes["pybullet_sim"]
+        entry.process.kill()
+        entry.process.wait(10)
+        t_kill = time.time()  # the nodes' clock (system time): the arm command's stamp
+        probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
+        # the controller's own watchdog: no state, zero commands (after its 0.2 s timeout). Judged
+        # by the stamp the controller gave each command (base and arm go out together), since on a
+        # loaded machine this probe may take commands in well after they were sent.
+        dead = [m for _, m in probe.arm if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec >= t_kill + 0.5]
+        assert dead and all(max(map(abs, m.velocity)) == 0.0 for m in dead), "commands while the robot is gone"
+        for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, wall_cmd):
+            samples.clear()
+        graph._spawn(entry)
+        assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
+                                60.0, every=probe.send_joy, period_s=0.02), (
+            "no new plan driven after the driver restart: controller "
+            f"{status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}")
+        dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
+                  for (ta, a), (tb, b) in zip(wall_cmd, wall_cmd[1:])), default=0.0)
+        plans = {plan for _, _, plan in probe.s_star}
+        print(f"case 16 base driver restart (wall time): max base command slope {dv:.2f} m/s^2, "
+              f"s* on the new plan up to {max(s for _, s, p in probe.s_star if p != plan_before):.3f} m, "
+              f"plans seen {len(plans)}")
+        assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2)"
+        assert probe.all_finite()
+        assert "odometry restarted" in graph.nodes["motion_plan"].log_path.read_text()
+        assert not math.isnan(plan_before)
+    finally:
+        probe.close()
+        graph.stop()
