@@ -156,12 +156,13 @@ def test_plans_of_operator_stops_are_joined_each_cut_where_the_robot_left_it(tmp
     refs = [reference(2.0, 0.05, 1.0), reference(3.0, 0.095, 1.0), reference(6.0, 0.02, 5.0)]
     def clock(receive_ns: int) -> float:  # the rows carry stamps: not called
         return receive_ns * 1e-9
-    reached = bagread._reached(refs, clock)
+    ref_times, ref_rows = bagread._labelled_rows(refs, clock)
+    reached = bagread._reached(ref_rows)
     assert reached == {1.0: 0.095, 5.0: 0.02}
     s, t, pose, offsets = bagread._plan(messages, tmp_path, reached)
     assert len(s) == 11 + 10  # rows 0..10 of the first plan (s 0..0.10), all of the second
     assert np.all(np.diff(s) > 0) and np.all(np.diff(t) > 0)
     assert pose[10, 0] == pytest.approx(0.10) and pose[11, 0] == pytest.approx(0.105)
     assert offsets[0] == (1.0, 0.0) and offsets[1][1] == pytest.approx(0.10 + 1e-6)
-    out = bagread._perceptive(refs, clock, np.array([2.0, 3.0, 6.0]), offsets)
+    out = bagread._perceptive(ref_times, ref_rows, np.array([2.0, 3.0, 6.0]), offsets)
     assert out["s_star"].tolist() == pytest.approx([0.05, 0.095, 0.02 + 0.10 + 1e-6])

@@ -45,9 +45,12 @@ MAX_LEAD_S = 0.3  # m of s, motion_plan default
 CONTROL_PERIOD_S = 0.01
 
 
-def graph_config(tmp: Path):
+def graph_config(tmp: Path, use_sim_time: bool = True):
+    """The simulated graph without its Joy player (the test is the operator), nothing required or
+    respawned, the teleop on a held deadman; on sim time, or on wall time as on a real robot."""
     data = yaml.safe_load(default_config_path().read_text())
     g = data["graph"]
+    g["use_sim_time"] = use_sim_time
     g["nodes"] = [n for n in g["nodes"] if n["name"] != "joy_player"]
     for n in g["nodes"]:
         n["required"] = False
@@ -56,7 +59,7 @@ def graph_config(tmp: Path):
             n["parameters"] = {"deadman": "hold", "deadman_button": 0, "status_rate_hz": 10.0}
         if n["name"] == "pybullet_sim":
             n["parameters"] = {"real_time_factor": 1.0, "status_rate_hz": 5.0}
-    return parse_graph_config(data, tmp / "graph_safety.yaml")
+    return parse_graph_config(data, tmp / ("graph_safety.yaml" if use_sim_time else "graph_wall_time.yaml"))
 
 
 class GraphProbe(Probe):

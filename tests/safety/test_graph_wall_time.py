@@ -14,34 +14,17 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
 
-from mm_bringup.graph_config import parse_graph_config  # noqa: E402
-from mm_bringup.launcher import Graph, default_config_path  # noqa: E402
+from mm_bringup.launcher import Graph  # noqa: E402
 from tests.safety.conftest import node_env, status_values  # noqa: E402
-from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe  # noqa: E402
-
-
-def _wall_time_graph(tmp: Path):
-    data = yaml.safe_load(default_config_path().read_text())
-    g = data["graph"]
-    g["use_sim_time"] = False
-    g["nodes"] = [n for n in g["nodes"] if n["name"] != "joy_player"]
-    for n in g["nodes"]:
-        n["required"] = False
-        n["respawn"] = False
-        if n["name"] == "spaceball_teleop":
-            n["parameters"] = {"deadman": "hold", "deadman_button": 0}
-        if n["name"] == "pybullet_sim":
-            n["parameters"] = {"real_time_factor": 1.0, "status_rate_hz": 5.0}
-    return parse_graph_config(data, tmp / "graph_wall_time.yaml")
+from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe, graph_config  # noqa: E402
 
 
 def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Path) -> None:
-    graph = Graph(_wall_time_graph(tmp_path), log_dir=tmp_path / "logs", env=node_env())
+    graph = Graph(graph_config(tmp_path, use_sim_time=False), log_dir=tmp_path / "logs", env=node_env())
     graph.start()
     probe = GraphProbe()
     wall_cmd: list[tuple[float, Twist]] = []  # receive times on the wall clock, which the nodes run on

@@ -273,19 +273,17 @@ def _labelled_rows(messages: list[_Message], clock: _Clock) -> tuple[np.ndarray,
     return np.array(times, dtype=float), rows
 
 
-def _perceptive(messages: list[_Message], clock: _Clock, t: np.ndarray,
+def _perceptive(times: np.ndarray, rows: list[dict[str, float]], t: np.ndarray,
                 offsets: list[tuple[float, float]] | None = None) -> dict[str, np.ndarray]:
-    """s*, s_b, s_a over t, on the joined path of :func:`_plan` (each value plus its plan's offset)."""
+    """s*, s_b, s_a (the rows of :func:`_labelled_rows`) over t, on the joined path of
+    :func:`_plan`: each value plus its plan's offset (NaN for a plan not in the path)."""
     out = {name: np.full(t.size, np.nan) for name in ("s_star", "s_b", "s_a")}
-    times, rows = _labelled_rows(messages, clock)
     if not rows:
         return out
     shift = np.zeros(len(rows))
     if offsets and len(offsets) > 1:
-        names = np.array([name for name, _ in offsets])
-        for i, row in enumerate(rows):
-            match = np.flatnonzero(np.abs(names - row.get("plan_t0", math.nan)) <= 1e-9)
-            shift[i] = offsets[int(match[-1])][1] if match.size else math.nan
+        offset_of = dict(offsets)  # plan names are the plans' first t, as in _plan's lookup
+        shift = np.array([offset_of.get(row.get("plan_t0", math.nan), math.nan) for row in rows])
     for name in out:
         values = np.array([row.get(name, np.nan) for row in rows]) + shift
         ok = np.isfinite(values)
@@ -387,9 +385,8 @@ def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
     return table[:, 0], table[:, 1], table[:, 2:], offsets
 
 
-def _reached(messages: list[_Message], clock: _Clock) -> dict[float, float]:
-    """The largest s* measured on each plan, by plan name."""
-    _, rows = _labelled_rows(messages, clock)
+def _reached(rows: list[dict[str, float]]) -> dict[float, float]:
+    """The largest s* measured on each plan (rows of :func:`_labelled_rows`), by plan name."""
     out: dict[float, float] = {}
     for row in rows:
         name, s_star = row.get("plan_t0", math.nan), row.get("s_star", math.nan)
@@ -499,9 +496,9 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     base = _base_pose(odom_msgs, clock, t)
     fk = fk if fk is not None else _default_fk()
     ee = np.array([fk(base[k], q_arm[k]) for k in range(t.size)])
-    reference = messages.get(PERCEPTIVE_REFERENCE_TOPIC, [])
-    ref_s, ref_t, ref_pose, offsets = _plan(plan_msgs, bag, _reached(reference, clock))
-    perceptive = _perceptive(reference, clock, t, offsets)
+    ref_times, ref_rows = _labelled_rows(messages.get(PERCEPTIVE_REFERENCE_TOPIC, []), clock)
+    ref_s, ref_t, ref_pose, offsets = _plan(plan_msgs, bag, _reached(ref_rows))
+    perceptive = _perceptive(ref_times, ref_rows, t, offsets)
 
     info = read_run_info(bag)
     try:

@@ -81,29 +81,29 @@ class MotionPlanNode(Node):
 
     def start_over(self) -> None:
         """As at start-up: the next plan starts at the robot as measured from now on."""
-        if self.generator is not None:
-            self.retired_plan = plan_id(self.generator.plan)
+        self._drop_plan()
         self.state = MeasuredState(self.model.params.arm_joints)
-        self.generator = None
-        self.published_rows = 0
         self.twist = np.zeros(6)
         self.twist_frame = "odom"
         self.t_twist: float | None = None
-        self.t_last_push: float | None = None
         self.t_last_chunk = -1e9
         self.last_reason = "waiting_for_state"
         self.operator = OperatorWatch(self.p["operator_timeout_s"])  # its times are of the old clock too
 
     def end_plan(self, why: str) -> None:
         """The plan held ends here: the next one begins at the robot as measured then."""
-        if self.generator is None:
-            return
-        self.retired_plan = plan_id(self.generator.plan)
-        self.get_logger().info(f"{why}: the plan ends at s = {self.generator.plan.s_end:.3f} m; the next "
-                               "begins at the robot")
+        if self.generator is not None:
+            self.get_logger().info(f"{why}: the plan ends at s = {self.generator.plan.s_end:.3f} m; the "
+                                   "next begins at the robot")
+        self._drop_plan()
+
+    def _drop_plan(self) -> None:
+        """No plan: the next timer tick begins one, never under the dropped plan's name."""
+        if self.generator is not None:
+            self.retired_plan = plan_id(self.generator.plan)
         self.generator = None
         self.published_rows = 0
-        self.t_last_push = None
+        self.t_last_push: float | None = None
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
