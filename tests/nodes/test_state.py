@@ -47,7 +47,8 @@ def test_a_jump_after_a_silence_is_an_odometry_restart() -> None:
     state.on_odom(_odom(0.0, yaw=0.1), 2.0)  # the driver restarted at its origin
     assert state.odom_restarts == 1 and state.t_odom_restart == 2.0
     assert state.base_pose.tolist() == pytest.approx([0.0, 0.0, 0.1])  # taken as is, not unwrapped
-    assert not state.plan_in_frame(1.0)  # begun in the old frame (even at the same place)
+    assert state.t_frame_start == 0.9  # the last message before the silence (a rejected one counts)
+    assert not state.plan_in_frame(0.5)  # begun in the old frame (even at the same place)
     assert state.plan_in_frame(1.6) and state.plan_in_frame(2.02)  # begun with the restart (late seen here)
     state.on_odom(_odom(0.01), 2.01)
     assert state.odom_restarts == 1
@@ -59,6 +60,21 @@ def test_any_pose_after_a_silence_is_a_restart_even_without_a_jump() -> None:
     _stream(state, 0.2, 0.0)
     state.on_odom(_odom(0.0), 1.5)
     assert state.odom_restarts == 1 and not state.plan_in_frame(0.0)
+
+
+def test_nodes_that_end_the_silence_on_different_messages_agree_on_the_frame() -> None:
+    """A restarted driver sends one message, waits 1.5 s, then streams. One node got the lone
+    message (restart at 10.0), the other did not (restart at 11.5): a plan motion_plan began at its
+    restart (10.02) counts for both, a plan of the old frame (8.0) for neither."""
+    early, late = MeasuredState(ARM), MeasuredState(ARM)
+    for state in (early, late):
+        _stream(state, 1.0, 8.0)  # the old stream, last message at 8.09
+    early.on_odom(_odom(0.0), 10.0)
+    _stream(early, 0.0, 11.5)
+    _stream(late, 0.0, 11.5)
+    assert early.odom_restarts == late.odom_restarts == 1
+    for state in (early, late):
+        assert state.plan_in_frame(10.02) and not state.plan_in_frame(8.0)
 
 
 def test_a_lone_message_before_the_stream_is_no_restart() -> None:

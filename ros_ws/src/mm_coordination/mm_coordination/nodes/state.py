@@ -37,10 +37,6 @@ class MeasuredState:
             odometry frame must not track it any more (see :meth:`plan_in_frame`).
     """
 
-    # A plan named (begun) this long before the restart was seen here still counts as begun after
-    # it: motion_plan sees the same message and begins its plan within a tick, but either node may
-    # take it late on a loaded machine. Less than the silence, so the old plan never counts [s].
-    PLAN_SKEW_S = 0.5
     # A silence ends a stream: before it at least this many messages arrived. A driver that sends
     # one message at start-up and then waits is not restarting when its stream begins.
     STREAM_MIN_MESSAGES = 10
@@ -52,6 +48,9 @@ class MeasuredState:
         self.odom_restart_gap_s = odom_restart_gap_s
         self.odom_restarts = 0
         self.t_odom_restart = -math.inf  # receive time of the last restart [s]
+        # Receive time of the last /odom before the silence that ended in the last restart: plans
+        # begun later are in the current odometry frame [s].
+        self.t_frame_start = -math.inf
         self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one [s]
         self._odom_streak = 0  # /odom messages since the last silence
         self.q_arm: np.ndarray | None = None
@@ -89,8 +88,8 @@ class MeasuredState:
         The first pose after a silence of ``odom_restart_gap_s`` that ended a stream is an odometry
         restart (taken, counted: the plans held lie in the old frame); a jumped stream without a
         silence stays rejected, however long it lasts."""
-        silence = now_s - self._t_odom_seen
-        self._t_odom_seen = now_s
+        previous_seen, self._t_odom_seen = self._t_odom_seen, now_s
+        silence = now_s - previous_seen
         restarted = silence >= self.odom_restart_gap_s and self._odom_streak >= self.STREAM_MIN_MESSAGES
         self._odom_streak = 1 if silence >= self.odom_restart_gap_s else self._odom_streak + 1
         pose, twist = base_from_odom(msg)
@@ -102,6 +101,7 @@ class MeasuredState:
             # whatever it is, the old frame is gone.
             self.odom_restarts += 1
             self.t_odom_restart = now_s
+            self.t_frame_start = previous_seen
             self._distance = TravelledDistance(self._distance.d)
         elif self.base_pose is not None:
             jump = math.hypot(pose[0] - self.base_pose[0], pose[1] - self.base_pose[1])
@@ -116,9 +116,13 @@ class MeasuredState:
 
     def plan_in_frame(self, plan_t0: float) -> bool:
         """Whether the plan named ``plan_t0`` (its start time, this node's clock) is in the current
-        odometry frame: it began after the last odometry restart (or there was none). A plan's
-        position cannot tell: wheel odometry restarts at the origin, where the old plan began too."""
-        return plan_t0 >= self.t_odom_restart - self.PLAN_SKEW_S
+        odometry frame: it began after the silence that ended in the last odometry restart (or
+        there was none). Not after the restart itself: the nodes may each take a different message
+        for the end of the silence (one gets the driver's lone start-up message, another not), and a
+        plan begun at motion_plan's restart must count for a controller that saw its restart
+        later. A plan's position cannot tell: wheel odometry restarts at the origin, where the old
+        plan began too."""
+        return plan_t0 > self.t_frame_start
 
     def measurement(self) -> Measurement | None:
         """The controller's view, timed by the older of the two sources; None until both arrived."""
