@@ -17,10 +17,18 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Twist  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from mm_bringup.launcher import Graph  # noqa: E402
+from mm_coordination.nodes.convert import table_from_msg  # noqa: E402
+from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
 from tests.safety.conftest import node_env, status_values  # noqa: E402
 from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe, graph_config  # noqa: E402
+
+
+def _log_tails(graph: Graph, lines: int = 12) -> str:
+    """Every node's last log lines: what a failure on a CI machine leaves to read."""
+    return "\n".join(f"--- {name}\n{entry.log_tail(lines)}" for name, entry in graph.nodes.items())
 
 
 def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Path) -> None:
@@ -29,6 +37,13 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
     probe = GraphProbe()
     wall_cmd: list[tuple[float, Twist]] = []  # receive times on the wall clock, which the nodes run on
     probe.node.create_subscription(Twist, "/cmd_vel", lambda m: wall_cmd.append((time.monotonic(), m)), 200)
+    reference: list[dict[str, float]] = []  # perceptive_reference's rows, for a failure message
+
+    def on_reference(msg: Float64MultiArray) -> None:
+        fields, rows, _ = table_from_msg(msg)
+        reference[:] = reference[-2:] + [dict(zip(fields, map(float, rows[-1])))]
+
+    probe.node.create_subscription(Float64MultiArray, "/mm/perceptive_reference", on_reference, LATCHED_QOS)
     try:
         graph.wait_ready(60.0)
         assert probe.spin_until(lambda: len(probe.cmd) > 5, 60.0), "no /cmd_vel"
@@ -52,7 +67,8 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
                                 60.0, every=probe.send_joy, period_s=0.02), (
             "no new plan driven after the driver restart: controller "
-            f"{status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}")
+            f"{status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}\n"
+            f"last perceptive_reference rows {reference}\n{_log_tails(graph)}")
         dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
                   for (ta, a), (tb, b) in zip(wall_cmd, wall_cmd[1:])), default=0.0)
         plans = {plan for _, _, plan in probe.s_star}

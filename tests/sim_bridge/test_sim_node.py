@@ -60,10 +60,12 @@ class Probe:
         self.clock: list[Clock] = []
         self.status: list[DiagnosticArray] = []
         n = self.node
-        n.create_subscription(JointState, "/joint_states", self.joint_states.append, 50)
-        n.create_subscription(Odometry, "/odom", self.odom.append, 50)
-        n.create_subscription(Odometry, "/ground_truth/odom", self.truth.append, 50)
-        n.create_subscription(Clock, "/clock", self.clock.append, 50)
+        # Depth 1: the checks read the newest state. A deeper queue lets a probe that cannot keep up
+        # with ~1,200 messages/s read states up to half a second of sim time old (seen on CI).
+        n.create_subscription(JointState, "/joint_states", self.joint_states.append, 1)
+        n.create_subscription(Odometry, "/odom", self.odom.append, 1)
+        n.create_subscription(Odometry, "/ground_truth/odom", self.truth.append, 1)
+        n.create_subscription(Clock, "/clock", self.clock.append, 1)
         n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 10)
         self.cmd_vel = n.create_publisher(Twist, "/cmd_vel", 10)
         self.arm_js = n.create_publisher(JointState, "/arm/joint_velocity_command", 10)
@@ -134,14 +136,21 @@ def test_topics_types_and_rates(sim_node) -> None:
     }
     for name, type_name in expected.items():
         assert type_name in topics.get(name, []), (name, topics.get(name))
-    start_js, start_t = len(probe.joint_states), probe.sim_time()
+    start_js = len(probe.joint_states)
     probe.spin_sim(2.0)
     js = probe.joint_states[-1]
     assert list(js.name) == list(P.wheel_joints) + list(P.arm_joints)
     assert all(math.isfinite(v) for v in list(js.position) + list(js.velocity))
     assert js.header.stamp.sec + js.header.stamp.nanosec > 0
-    rate = (len(probe.joint_states) - start_js) / (probe.sim_time() - start_t)
-    assert 50.0 < rate < 150.0  # configured 100 Hz in sim time (loose bound, not a timing test)
+    # configured 100 Hz in sim time: states are stamped on a 10 ms grid, and two consecutive ones
+    # 10 ms apart. Judged by the stamps, since the depth-1 probe misses states when it falls behind.
+    def steps() -> list[float]:
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in probe.joint_states[start_js:]]
+        return [b - a for a, b in zip(stamps, stamps[1:])]
+
+    assert probe.spin_until(lambda: any(abs(d - 0.01) < 1e-6 for d in steps()))
+    assert len(steps()) > 20
+    assert all(d > 0.0 and abs(d / 0.01 - round(d / 0.01)) < 1e-4 for d in steps())
     odom = probe.odom[-1]
     assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
     assert probe.truth[-1].child_frame_id == "base_link"
