@@ -28,9 +28,11 @@ class SimProbe(Probe):
         self.js: list[JointState] = []
         self.status: list[DiagnosticArray] = []
         self.clock = 0.0
-        n.create_subscription(JointState, "/joint_states", self.js.append, 20)
-        n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 10)
-        n.create_subscription(Clock, "/clock", self._on_clock, 10)
+        # Depth 1: the checks read the newest state and status; a deeper queue lets a probe that
+        # falls behind judge the robot by states a good part of a second old.
+        n.create_subscription(JointState, "/joint_states", self.js.append, 1)
+        n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 1)
+        n.create_subscription(Clock, "/clock", self._on_clock, 1)
         self.cmd = n.create_publisher(Twist, "/cmd_vel", 10)
         self.arm = n.create_publisher(JointState, "/arm/joint_velocity_command", 10)
 

@@ -66,7 +66,7 @@ class Probe:
         n.create_subscription(Odometry, "/odom", self.odom.append, 1)
         n.create_subscription(Odometry, "/ground_truth/odom", self.truth.append, 1)
         n.create_subscription(Clock, "/clock", self.clock.append, 1)
-        n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 10)
+        n.create_subscription(DiagnosticArray, "/sim/status", self.status.append, 1)
         self.cmd_vel = n.create_publisher(Twist, "/cmd_vel", 10)
         self.arm_js = n.create_publisher(JointState, "/arm/joint_velocity_command", 10)
         self.arm_array = n.create_publisher(Float64MultiArray,
