@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
@@ -44,6 +45,12 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         reference[:] = reference[-2:] + [dict(zip(fields, map(float, rows[-1])))]
 
     probe.node.create_subscription(Float64MultiArray, "/mm/perceptive_reference", on_reference, LATCHED_QOS)
+    sim_status: list[DiagnosticArray] = []
+    probe.node.create_subscription(DiagnosticArray, "/sim/status", sim_status.append, 1)
+
+    def last(statuses: list[DiagnosticArray]) -> dict[str, str] | None:
+        return status_values(statuses[-1]) if statuses else None
+
     try:
         graph.wait_ready(60.0)
         assert probe.spin_until(lambda: len(probe.cmd) > 5, 60.0), "no /cmd_vel"
@@ -66,9 +73,9 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         graph._spawn(entry)
         assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
                                 60.0, every=probe.send_joy, period_s=0.02), (
-            "no new plan driven after the driver restart: controller "
-            f"{status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}\n"
-            f"last perceptive_reference rows {reference}\n{_log_tails(graph)}")
+            f"no new plan driven after the driver restart: controller {last(probe.ctrl_status)}\n"
+            f"motion_plan {last(probe.plan_status)}\nteleop {last(probe.teleop_status)}\n"
+            f"stand-in {last(sim_status)}\nlast perceptive_reference rows {reference}\n{_log_tails(graph)}")
         dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
                   for (ta, a), (tb, b) in zip(wall_cmd, wall_cmd[1:])), default=0.0)
         plans = {plan for _, _, plan in probe.s_star}

@@ -411,6 +411,10 @@ class PyBulletSimNode(Node):
             KeyValue(key="base_blocked", value=str(blocked_base)),
             KeyValue(key="arm_blocked", value=str(blocked_arm)),
             KeyValue(key="rejected_commands", value=str(self.rejected)),
+            # Sim time since the last base / arm command arrived (accepted or rejected): whether the
+            # controller's commands reach the robot at all ("inf": none yet).
+            KeyValue(key="base_command_age_s", value=f"{self.backend.time_s - self._base_cmd_time:.3f}"),
+            KeyValue(key="arm_command_age_s", value=f"{self.backend.time_s - self._arm_cmd_time:.3f}"),
             KeyValue(key="command_publishers", value="; ".join(self.publisher_problems.values())),
             KeyValue(key="qos_incompatible", value="; ".join(self.qos_problems.values())),
         ]
