@@ -103,9 +103,10 @@ def fastdds_profile_problem(path: str) -> str | None:
     extra = sorted({_tag(element) for element in root.iter()} - _QUIET_TAGS)
     if extra:
         return f"sets {', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''}: it may widen discovery"
-    kinds = sorted({(element.text or "").strip() for element in root.iter() if _tag(element) == "type"} - {"UDPv4"})
-    if kinds:
-        return f"sets a transport of type {', '.join(kinds)}: it may widen discovery"
+    kinds = {(element.text or "").strip() for element in root.iter() if _tag(element) == "type"}
+    other = sorted(kinds - {"UDPv4"})
+    if other:
+        return f"sets a transport of type {', '.join(other)}: it may widen discovery"
     return None
 
 
