@@ -5,8 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY ROS_STATIC_PEERS
 # One domain per shell run, so parallel runs on one machine never see each other.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"
-# A killed process's endpoints leave the graph after 3 s, not 20, and data goes over UDPv4, not
-# shared memory (a restarted subscriber was sometimes never served over it): config/fastdds.xml.
+# A killed process's endpoints leave the graph after 3 s, not 20 (config/fastdds.xml).
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$MM_ROOT/ros_ws/src/mm_bringup/config/fastdds.xml}"
 export PYTHONDONTWRITEBYTECODE=1
 export MPLBACKEND=Agg

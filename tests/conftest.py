@@ -11,6 +11,6 @@ os.environ.pop("ROS_STATIC_PEERS", None)
 # scripts/test exports a per-run ROS_DOMAIN_ID; a bare `pytest` gets one from the process id.
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 os.environ.setdefault("MPLBACKEND", "Agg")
-# As scripts/env.sh: the project Fast DDS profile (3 s lease, UDPv4 only: config/fastdds.xml).
+# As scripts/env.sh: a killed node's endpoints leave the graph after 3 s (config/fastdds.xml).
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(
     Path(__file__).resolve().parents[1] / "ros_ws/src/mm_bringup/config/fastdds.xml"))

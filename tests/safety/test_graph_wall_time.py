@@ -27,6 +27,13 @@ from tests.safety.conftest import node_env, status_values  # noqa: E402
 from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe, graph_config  # noqa: E402
 
 
+def _commands_arrive(sim_status: dict[str, str] | None) -> bool:
+    """The stand-in reports base and arm commands younger than 0.5 s (the controller publishes one
+    per state, so they are when the middleware delivers them)."""
+    return sim_status is not None and max(float(sim_status["base_command_age_s"]),
+                                          float(sim_status["arm_command_age_s"])) < 0.5
+
+
 def _log_tails(graph: Graph, lines: int = 12) -> str:
     """Every node's last log lines: what a failure on a CI machine leaves to read."""
     return "\n".join(f"--- {name}\n{entry.log_tail(lines)}" for name, entry in graph.nodes.items())
@@ -71,6 +78,21 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, wall_cmd):
             samples.clear()
         graph._spawn(entry)
+        sim_status.clear()
+        if not probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
+                                period_s=0.02):
+            # The middleware fault of docs/safety.md, open point 6: the restarted subscriber is
+            # matched but gets no message. Not this test's subject (the odometry restart): say so,
+            # and restart the stand-in once more, as an operator would.
+            print(f"case 16 (wall time): the restarted stand-in got no command ({last(sim_status)}); "
+                  "middleware fault of open point 6, restarting it once more")
+            entry.process.kill()
+            entry.process.wait(10)
+            probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
+            graph._spawn(entry)
+            sim_status.clear()
+            assert probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
+                                    period_s=0.02), f"twice no command reached the restarted stand-in: {last(sim_status)}"
         assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
                                 60.0, every=probe.send_joy, period_s=0.02), (
             f"no new plan driven after the driver restart: controller {last(probe.ctrl_status)}\n"

@@ -61,7 +61,7 @@ def test_case23_project_defaults_are_quiet_and_warnings_are_logged() -> None:
 PROJECT_PROFILE = Path(__file__).resolve().parents[2] / "ros_ws/src/mm_bringup/config/fastdds.xml"
 
 
-def test_case23_the_project_profile_is_quiet_and_any_other_profile_is_reported(tmp_path: Path) -> None:
+def test_case23_the_project_lease_profile_is_quiet_and_any_other_profile_is_reported(tmp_path: Path) -> None:
     assert discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(PROJECT_PROFILE)}) == []
     peers = tmp_path / "peers.xml"
     peers.write_text(PROJECT_PROFILE.read_text().replace(
@@ -69,15 +69,6 @@ def test_case23_the_project_profile_is_quiet_and_any_other_profile_is_reported(t
         "</locator></initialPeersList>"))
     problems = discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(peers)})
     assert len(problems) == 1 and "initialPeersList" in problems[0] and "widen" in problems[0], problems
-    tcp = tmp_path / "tcp.xml"
-    tcp.write_text(PROJECT_PROFILE.read_text().replace("<type>UDPv4</type>", "<type>TCPv4</type>"))
-    problems = discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(tcp)})
-    assert len(problems) == 1 and "TCPv4" in problems[0], problems
-    interfaces = tmp_path / "interfaces.xml"
-    interfaces.write_text(PROJECT_PROFILE.read_text().replace(
-        "<type>UDPv4</type>", "<type>UDPv4</type><interfaceWhiteList><address>10.0.0.1</address></interfaceWhiteList>"))
-    problems = discovery_warnings({**SAFE, "FASTRTPS_DEFAULT_PROFILES_FILE": str(interfaces)})
-    assert len(problems) == 1 and "interfaceWhiteList" in problems[0], problems
     missing = discovery_warnings({**SAFE, "FASTDDS_DEFAULT_PROFILES_FILE": str(tmp_path / "none.xml")})
     assert len(missing) == 1 and "cannot be read" in missing[0], missing
     broken = tmp_path / "broken.xml"

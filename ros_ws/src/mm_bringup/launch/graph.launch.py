@@ -3,7 +3,7 @@
 A thin wrapper: the YAML is read and translated by mm_bringup.graph_config (tested there), the same
 code the project launcher (`scripts/mm graph`) uses, so both start the same nodes. Like
 scripts/env.sh, it points FASTRTPS_DEFAULT_PROFILES_FILE at config/fastdds.xml (a 3 s participant
-lease, data over UDPv4 only) unless that is set already.
+lease) unless that is set already.
 """
 
 from __future__ import annotations

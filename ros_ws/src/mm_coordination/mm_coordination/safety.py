@@ -80,33 +80,23 @@ def discovery_warnings(env: Mapping[str, str]) -> list[str]:
     return problems
 
 
-# The Fast DDS profile elements that cannot widen discovery (the project's config/fastdds.xml): a
-# participant's lease, and plain UDPv4 transports in place of the built-in ones (no shared memory).
-# Anything else (peers, locators, interfaces, other transport kinds or settings, discovery servers)
-# is reported.
-_QUIET_TAGS = {"profiles", "participant", "rtps", "builtin", "discovery_config", "leaseDuration",
-               "leaseAnnouncement", "sec", "nanosec", "transport_descriptors", "transport_descriptor",
-               "transport_id", "type", "userTransports", "useBuiltinTransports"}
-
-
-def _tag(element: ElementTree.Element) -> str:
-    return element.tag.rsplit("}", 1)[-1]
+# The Fast DDS profile elements that cannot widen discovery: only a participant's lease (the
+# project's config/fastdds.xml). Anything else (peers, locators, interfaces, transports, discovery
+# servers) is reported.
+_LEASE_ONLY = {"profiles", "participant", "rtps", "builtin", "discovery_config", "leaseDuration",
+               "leaseAnnouncement", "sec", "nanosec"}
 
 
 def fastdds_profile_problem(path: str) -> str | None:
     """Why the Fast DDS XML profile at ``path`` may widen discovery, or None if it sets only the
-    participant lease and plain UDPv4 transports."""
+    participant lease."""
     try:
         root = ElementTree.parse(path).getroot()
     except (OSError, ElementTree.ParseError) as error:
         return f"cannot be read ({error.__class__.__name__}), so it may widen discovery"
-    extra = sorted({_tag(element) for element in root.iter()} - _QUIET_TAGS)
+    extra = sorted({element.tag.rsplit("}", 1)[-1] for element in root.iter()} - _LEASE_ONLY)
     if extra:
         return f"sets {', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''}: it may widen discovery"
-    kinds = {(element.text or "").strip() for element in root.iter() if _tag(element) == "type"}
-    other = sorted(kinds - {"UDPv4"})
-    if other:
-        return f"sets a transport of type {', '.join(other)}: it may widen discovery"
     return None
 
 
