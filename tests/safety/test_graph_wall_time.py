@@ -21,7 +21,7 @@ from geometry_msgs.msg import Twist  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from mm_bringup.launcher import Graph  # noqa: E402
-from mm_coordination.nodes.convert import table_from_msg  # noqa: E402
+from mm_coordination.nodes.convert import stamp_to_s, table_from_msg  # noqa: E402
 from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
 from tests.safety.conftest import node_env, status_values  # noqa: E402
 from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe, graph_config  # noqa: E402
@@ -58,6 +58,24 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
     def last(statuses: list[DiagnosticArray]) -> dict[str, str] | None:
         return status_values(statuses[-1]) if statuses else None
 
+    entry = graph.nodes["pybullet_sim"]
+
+    def kill_stand_in() -> float:
+        """SIGKILL, then 2 s without a state (the nodes' odometry silence), the operator still on.
+        Returns when it died, on the nodes' clock (system time: the arm command's stamp)."""
+        entry.process.kill()
+        entry.process.wait(10)
+        t_kill = time.time()
+        probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
+        return t_kill
+
+    def start_stand_in() -> bool:
+        """Start it again; whether its commands then arrive (within 20 s)."""
+        graph._spawn(entry)
+        sim_status.clear()
+        return probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
+                                period_s=0.02)
+
     try:
         graph.wait_ready(60.0)
         assert probe.spin_until(lambda: len(probe.cmd) > 5, 60.0), "no /cmd_vel"
@@ -65,34 +83,22 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         assert probe.spin_until(lambda: bool(probe.s_star) and probe.s_star[-1][1] > 0.1, 60.0,
                                 every=probe.send_joy, period_s=0.02), "the operator cannot drive"
         plan_before = probe.s_star[-1][2]
-        entry = graph.nodes["pybullet_sim"]
-        entry.process.kill()
-        entry.process.wait(10)
-        t_kill = time.time()  # the nodes' clock (system time): the arm command's stamp
-        probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
+        t_kill = kill_stand_in()
         # the controller's own watchdog: no state, zero commands (after its 0.2 s timeout). Judged
         # by the stamp the controller gave each command (base and arm go out together), since on a
         # loaded machine this probe may take commands in well after they were sent.
-        dead = [m for _, m in probe.arm if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec >= t_kill + 0.5]
+        dead = [m for _, m in probe.arm if stamp_to_s(m.header.stamp) >= t_kill + 0.5]
         assert dead and all(max(map(abs, m.velocity)) == 0.0 for m in dead), "commands while the robot is gone"
         for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, wall_cmd):
             samples.clear()
-        graph._spawn(entry)
-        sim_status.clear()
-        if not probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
-                                period_s=0.02):
+        if not start_stand_in():
             # The middleware fault of docs/safety.md, open point 6: the restarted subscriber is
             # matched but gets no message. Not this test's subject (the odometry restart): say so,
             # and restart the stand-in once more, as an operator would.
             print(f"case 16 (wall time): the restarted stand-in got no command ({last(sim_status)}); "
                   "middleware fault of open point 6, restarting it once more")
-            entry.process.kill()
-            entry.process.wait(10)
-            probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
-            graph._spawn(entry)
-            sim_status.clear()
-            assert probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
-                                    period_s=0.02), f"twice no command reached the restarted stand-in: {last(sim_status)}"
+            kill_stand_in()
+            assert start_stand_in(), f"twice no command reached the restarted stand-in: {last(sim_status)}"
         assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
                                 60.0, every=probe.send_joy, period_s=0.02), (
             f"no new plan driven after the driver restart: controller {last(probe.ctrl_status)}\n"

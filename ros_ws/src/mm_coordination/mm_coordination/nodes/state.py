@@ -89,9 +89,9 @@ class MeasuredState:
         restart (taken, counted: the plans held lie in the old frame); a jumped stream without a
         silence stays rejected, however long it lasts."""
         previous_seen, self._t_odom_seen = self._t_odom_seen, now_s
-        silence = now_s - previous_seen
-        restarted = silence >= self.odom_restart_gap_s and self._odom_streak >= self.STREAM_MIN_MESSAGES
-        self._odom_streak = 1 if silence >= self.odom_restart_gap_s else self._odom_streak + 1
+        after_silence = now_s - previous_seen >= self.odom_restart_gap_s
+        restarted = after_silence and self._odom_streak >= self.STREAM_MIN_MESSAGES
+        self._odom_streak = 1 if after_silence else self._odom_streak + 1
         pose, twist = base_from_odom(msg)
         if max(abs(pose[0]), abs(pose[1])) > MAX_ODOM_POSITION_M:
             raise MessageError(f"odom: position ({pose[0]:.3g}, {pose[1]:.3g}) m is beyond "
