@@ -224,7 +224,7 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
     t_last_cycle: float | None = None
     perceptive = method != "traditional"
 
-    rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca", "ss", "sb", "sa")}
+    rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca", "ss", "sb", "sa", "sr")}
     nan7 = np.full(7, np.nan)
     yaw_true: float | None = None
     next_report = 1.0  # s
@@ -303,7 +303,9 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
             if command is not None:
                 rec["cb"].append((float(command.v), float(command.omega)))
                 rec["ca"].append(np.asarray(command.qdot_arm, dtype=float).copy())
+                rec["sr"].append(float(command.s_ref) if not command.safe_stop else math.nan)
             else:
+                rec["sr"].append(math.nan)
                 rec["cb"].append((0.0, 0.0))
                 rec["ca"].append(np.zeros(7))
             if perceptive and estimate is not None:
@@ -337,6 +339,7 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
         s_star=np.array(rec["ss"]),
         s_b=np.array(rec["sb"]),
         s_a=np.array(rec["sa"]),
+        s_ref=np.array(rec["sr"]),
         blocked_intervals=scenario.blocked_intervals(),
         scenario=scenario.name,
         method=method,

@@ -46,9 +46,10 @@ _SAMPLE_ARRAYS: dict[str, int | None] = {
     "s_star": None,
     "s_b": None,
     "s_a": None,
+    "s_ref": None,
 }
 _REFERENCE_ARRAYS: dict[str, int | None] = {"ref_s": None, "ref_t": None, "ref_pose": 7}
-_OPTIONAL = ("ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a")
+_OPTIONAL = ("ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a", "s_ref")
 
 
 class RunLogError(ValueError):
@@ -111,6 +112,8 @@ class RunLog:
         s_star: (N,) perceptive reference s* [m]; NaN for the traditional method.
         s_b: (N,) base progress estimate s_b [m]; NaN for the traditional method.
         s_a: (N,) arm progress estimate s_a [m]; NaN for the traditional method.
+        s_ref: (N,) the path parameter the controller's reference stood at [m] (perceptive: the
+            governed reference; traditional: the s of the time-indexed reference); NaN where unknown.
         blocked_intervals: Times during which a subsystem was blocked.
         scenario: Scenario name (e.g. ``e1_straight_line_obstacle``).
         method: ``traditional``, ``perceptive`` or ``perceptive_paper``.
@@ -129,6 +132,7 @@ class RunLog:
     s_star: np.ndarray | None = None
     s_b: np.ndarray | None = None
     s_a: np.ndarray | None = None
+    s_ref: np.ndarray | None = None
     blocked_intervals: tuple[BlockedInterval, ...] = field(default_factory=tuple)
     scenario: str = ""
     method: str = ""
