@@ -42,6 +42,21 @@ def test_base_actuator_dead_start_then_lag() -> None:
     assert out[int(0.8 / DT) - 1] == pytest.approx(1.0 - math.exp(-1.0), abs=0.02)
 
 
+def test_base_actuator_dead_start_does_not_rearm_for_a_small_command() -> None:
+    """A command whose lagged output stays below the rest threshold for a while after the dead
+    start is followed all the same (the dead start is a delay, not a breakaway threshold)."""
+    cfg = BaseDynamicsConfig(lag_time_constant_s=0.6, start_delay_s=0.6)
+    act = BaseActuator(cfg, DT, 13.0)
+    small = 0.05  # rad/s: alpha * small is below the 1e-3 rad/s rest threshold
+    assert lag_coefficient(DT, 0.6) * small < cfg.rest_threshold_radps
+    out = [act.update(np.array([small, small]))[0] for _ in range(int(1.2 / DT))]
+    assert max(out[: int(0.6 / DT) - 1]) == 0.0
+    assert out[-1] == pytest.approx(small * (1.0 - math.exp(-1.0)), rel=0.05)
+    for _ in range(int(5.0 / DT)):  # back at rest: the next start waits again
+        act.update(np.zeros(2))
+    assert act.update(np.array([small, small]))[0] == 0.0
+
+
 def test_base_actuator_clips_to_wheel_limit_and_rejects_nan() -> None:
     act = BaseActuator(BaseDynamicsConfig(lag_time_constant_s=0.0, start_delay_s=0.0), DT, 2.0)
     assert act.update(np.array([5.0, -5.0])).tolist() == [2.0, -2.0]

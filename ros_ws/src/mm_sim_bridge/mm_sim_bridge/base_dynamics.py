@@ -35,7 +35,9 @@ class BaseActuator:
     """Side-wheel speed targets of the skid-steer base: (u_left, u_right) in [rad/s].
 
     Pipeline per update: clip to the wheel speed limit, transport delay, dead start (a command
-    leaving rest is held at zero for ``start_delay_s``), first-order lag, optional rate limit.
+    leaving rest is held at zero for ``start_delay_s``; once it has waited that long, the drive is
+    engaged and follows every command, however small, until command and output are both back at
+    rest), first-order lag, optional rate limit.
     """
 
     def __init__(self, config: BaseDynamicsConfig, dt_s: float, wheel_max_radps: float) -> None:
@@ -58,7 +60,7 @@ class BaseActuator:
         self._output_sides: tuple[float, float] = (0.0, 0.0)
         self._delay: deque[tuple[float, float]] = deque([(0.0, 0.0)] * self._delay_steps)
         self._start_timer_s = 0.0
-        self._starting = False
+        self._engaged = False  # the dead start is over: the drive follows the command
 
     @property
     def output_radps(self) -> np.ndarray:
@@ -90,18 +92,19 @@ class BaseActuator:
         at_rest = abs(out_left) < rest and abs(out_right) < rest
         wants_motion = abs(left) >= rest or abs(right) >= rest
         if cfg.start_delay_s > 0.0:
-            if at_rest and wants_motion and not self._starting:
-                self._starting = True
-                self._start_timer_s = 0.0
-            if self._starting:
-                if not wants_motion:
-                    self._starting = False
-                else:
+            # Engagement is a state, not a reading of the output: a small command's lagged output
+            # stays below the rest threshold for a while after the dead start, and must not re-arm it.
+            if self._engaged and at_rest and not wants_motion:
+                self._engaged = False
+            if not self._engaged:
+                if wants_motion:
                     self._start_timer_s += self.dt_s
                     if self._start_timer_s < cfg.start_delay_s:
                         left = right = 0.0
                     else:
-                        self._starting = False
+                        self._engaged = True
+                else:
+                    self._start_timer_s = 0.0
         if not at_rest or wants_motion:
             d_left = self._alpha * (left - out_left)
             d_right = self._alpha * (right - out_right)
