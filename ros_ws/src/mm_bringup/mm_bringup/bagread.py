@@ -46,7 +46,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mm_bringup.runlog import BlockedInterval, RunLog
+from mm_bringup.runlog import BlockedInterval, RunLog, join_plans
 
 __all__ = [
     "ARM_COMMAND_TOPIC",
@@ -363,25 +363,15 @@ def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
         print(f"mm analyze: {bag}: {len(plans)} plans (operator stops or restarts): scored against "
               "their path joined, each cut where the robot left it", file=sys.stderr)
     needed = ("s", "t", *_PLAN_POSE_FIELDS)
-    joined: list[list[float]] = []
-    offsets: list[tuple[float, float]] = []
-    offset = 0.0
-    for k, ordered in enumerate(plans):
+    tables = []
+    for ordered in plans:
         missing = sorted({name for row in ordered for name in needed if name not in row})
         if missing:
             raise BagReadError(f"{bag}: topic {PLAN_TOPIC} lacks the field(s) {missing}")
-        table = np.array([[row[name] for name in needed] for row in ordered])
-        name = _plan_name(ordered)
-        if k + 1 < len(plans) and name in reached:
-            table = table[: int(np.searchsorted(table[:, 0], reached[name], side="right")) + 1]
-        if joined:
-            offset = joined[-1][0] + 1e-6 - float(table[0, 0])
-        offsets.append((name, offset))
-        table[:, 0] += offset
-        joined.extend(table.tolist())
-    if len(joined) < 2:
+        tables.append((_plan_name(ordered), np.array([[row[name] for name in needed] for row in ordered])))
+    table, offsets = join_plans(tables, reached)
+    if table.shape[0] < 2:
         raise BagReadError(f"{bag}: topic {PLAN_TOPIC} holds fewer than 2 plan rows")
-    table = np.array(joined)
     return table[:, 0], table[:, 1], table[:, 2:], offsets
 
 

@@ -1,31 +1,32 @@
-"""In-process experiment runner: the graph's cores and the PyBullet stand-in in one loop, no DDS.
+"""In-process experiment runner: the graph's cycles and the PyBullet stand-in in one loop, no DDS.
 
 :func:`run_inprocess` runs a :class:`~mm_bringup.scenario.Scenario` with one control method and
-returns the :class:`~mm_bringup.runlog.RunLog` (write it with ``analysis.write_run``). It mirrors
-``config/graph_sim.yaml`` node by node, with the same classes and the same rates, in sim time:
+returns the :class:`~mm_bringup.runlog.RunLog` (write it with ``analysis.write_run``). It calls the
+very cycle objects the nodes wrap, node by node, at the graph's rates, in sim time:
 
 ==========================  ============================================================  ==========
 graph node                  here                                                          rate
 ==========================  ============================================================  ==========
 joy_player                  ``Scenario.joy_stream()`` (profile time 0 = sim time 0)       joy rate_hz
-spaceball_teleop            ``TeleopFilter.update`` per Joy message, ``tick`` on a timer  50 Hz
-motion_plan                 ``PlanGenerator.push(twist, dt)`` on a timer; the plan starts  50 Hz
-                            at the first tick, at the measured (odometry) robot state; a
-                            twist older than ``twist_timeout_s`` counts as zero;
-                            ``set_progress(s*)`` from the estimator
-perceptive_reference        ``SStarEstimator.update`` on odometry + joints; d integrated    100 Hz
-                            from odometry poses, yaw unwrapped (also for ``traditional``:
-                            in the graph it bounds the plan's backlog for every method)
-coordination_controller     ``make_controller(method).step`` once per state message        state rate
+spaceball_teleop            ``TeleopFilter.update`` per Joy message, ``tick`` on a timer;  50 Hz
+                            its ``active`` flag as the node computes it
+motion_plan                 ``PlanningCycle.tick``: plans begin at the measured robot, an  50 Hz
+                            operator stop ends the plan, the backlog is bounded by s*
+perceptive_reference        ``EstimationCycle.step`` (also for ``traditional``: in the     100 Hz
+                            graph it bounds the plan's backlog for every method)
+coordination_controller     ``ControlCycle.step`` once per state message: estimate gate,   state rate
+                            the law, the joint-limit and singularity guards
 pybullet_sim                ``PyBulletBackend``: 1 kHz physics, 200 Hz actuators, state     100 Hz
                             published at ``state_rate_hz``, events from the schedule
 ==========================  ============================================================  ==========
 
 Differences from the graph, on purpose: messages have no transport latency (within one instant the
-order is state → Joy → teleop → plan → estimate → control → command), and the command watchdogs
-of the stand-in never fire because every command is fresh. The measured base is the wheel
-odometry, never the ground truth; the log's measured EE pose is the FK of the *true* base pose
-and the measured arm joints (what ``mm analyze`` computes from a bag).
+order is state → Joy → teleop → plan → estimate → control → command), every node holds the whole
+plan at once (the graph ships it in 10 Hz chunks), and the command watchdogs of the stand-in never
+fire because every command is fresh. The nodes measure the base as ``base_measurement`` says
+(the simulated graph reads ``/ground_truth/odom``, standing for a localization); the log's
+measured EE pose is the FK of the *true* base pose and the measured arm joints (what
+``mm analyze`` computes from a bag).
 
 All processes run on the actuator grid (5 ms by default): a process with a period that is not a
 multiple of it runs at the first actuator instant at or after its due time.
@@ -39,13 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from mm_bringup.runlog import RunLog
+from mm_bringup.runlog import RunLog, join_plans
 from mm_bringup.scenario import Scenario, ScenarioError
-from mm_coordination.control import CONTROL_METHODS, Measurement, make_controller
+from mm_coordination.control import CONTROL_METHODS, Measurement
+from mm_coordination.cycle import ControlCycle, CycleOutput
+from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import quat_from_matrix
-from mm_coordination.perceptive import EstimatorConfig, SStarEstimator, TravelledDistance
-from mm_coordination.plan import COL_S, COL_T, SL_P_EE_W, SL_QUAT_EE_W, PlanGenerator
+from mm_coordination.perceptive import Estimate, EstimatorConfig, TravelledDistance
+from mm_coordination.plan import SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
+from mm_coordination.planning import PlanningCycle
 from mm_coordination.teleop import TeleopFilter
 from mm_sim_bridge.backend import Backend, SimState
 from mm_sim_bridge.events import Event
@@ -59,6 +63,8 @@ ESTIMATOR_RATE_HZ = 100.0
 #: Estimator definition of s_a per control method (as perceptive_reference maps it).
 _ESTIMATOR_METHOD = {"traditional": "compensated", "perceptive": "compensated", "perceptive_paper": "paper"}
 _EPS_S = 1e-9  # s, tolerance of "due" comparisons on the actuator grid
+_NAN7 = np.full(7, np.nan)
+_NO_PLAN = Plan(2)  # before motion_plan's first tick: an empty plan, as a controller without one
 
 #: ``progress(t_sim [s], duration [s])``, called about once per simulated second.
 ProgressCallback = Callable[[float, float], None]
@@ -191,41 +197,109 @@ def run_inprocess(
             backend.close()
 
 
+class _Recorder:
+    """The run's series at the state instants, and the plans it drove, joined at the end."""
+
+    def __init__(self) -> None:
+        self.rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca")}
+        self.s_values: dict[str, list[float]] = {k: [] for k in ("ss", "sb", "sa", "sr")}
+        self.s_plan: list[float] = []  # plan name of each sample's s values
+        self.plans: list[tuple[float, Plan]] = []
+        self.reached: dict[float, float] = {}
+
+    def plan_began(self, plan: Plan) -> None:
+        self.plans.append((plan_id(plan), plan))
+
+    def sample(self, t: float, state: SimState, base_true: np.ndarray, model: WholeBodyModel,
+               out: CycleOutput | None, estimate: Estimate | None, plan_name: float) -> None:
+        rec = self.rec
+        q = np.asarray(state.q_arm_rad, dtype=float)
+        pose_true = model.ee_pose_in_world(base_true, q)
+        rec["t"].append(t)
+        rec["ee"].append(np.concatenate([pose_true.translation, quat_from_matrix(pose_true.rotation)]))
+        rec["base"].append(base_true)
+        rec["q"].append(q.copy())
+        command = out.command if out is not None else None
+        if command is not None and not command.safe_stop:
+            rec["ee_d"].append(np.concatenate([command.p_ee_desired_in_world, command.quat_ee_desired_in_world]))
+        else:
+            rec["ee_d"].append(_NAN7)
+        if command is not None:
+            rec["cb"].append((float(command.v), float(command.omega)))
+            rec["ca"].append(np.asarray(command.qdot_arm, dtype=float).copy())
+        else:
+            rec["cb"].append((0.0, 0.0))
+            rec["ca"].append(np.zeros(7))
+        values = self.s_values
+        if estimate is not None:
+            values["ss"].append(estimate.s_star)
+            values["sb"].append(estimate.s_b)
+            values["sa"].append(estimate.s_a)
+            self.reached[plan_name] = max(self.reached.get(plan_name, -math.inf), estimate.s_star)
+        else:
+            for key in ("ss", "sb", "sa"):
+                values[key].append(math.nan)
+        values["sr"].append(float(command.s_ref) if command is not None and not command.safe_stop else math.nan)
+        self.s_plan.append(plan_name)
+
+    def log(self, scenario: Scenario, method: str) -> RunLog:
+        tables = [(name, np.concatenate([plan.s[:, None], plan.t[:, None], plan.rows[:, SL_P_EE_W],
+                                         plan.rows[:, SL_QUAT_EE_W]], axis=1))
+                  for name, plan in self.plans if len(plan) >= 1]
+        table, offsets = join_plans(tables, self.reached)
+        if table.shape[0] < 2:
+            raise ScenarioError(f"{scenario.where}: the run produced no reference path (no operator motion?)")
+        offset_of = dict(offsets)
+        shift = np.array([offset_of.get(name, math.nan) for name in self.s_plan])
+        s_arrays = {key: np.array(values) + shift for key, values in self.s_values.items()}
+        perceptive = method != "traditional"
+        rec = self.rec
+        nan = np.full(len(rec["t"]), np.nan)
+        return RunLog(
+            t=np.array(rec["t"]),
+            ee_pose_measured=np.array(rec["ee"]),
+            base_pose=np.array(rec["base"]),
+            q_arm=np.array(rec["q"]),
+            ref_s=table[:, 0],
+            ref_t=table[:, 1],
+            ref_pose=table[:, 2:],
+            ee_pose_desired=np.array(rec["ee_d"]),
+            cmd_base=np.array(rec["cb"]),
+            cmd_arm=np.array(rec["ca"]),
+            s_star=s_arrays["ss"] if perceptive else nan,
+            s_b=s_arrays["sb"] if perceptive else nan,
+            s_a=s_arrays["sa"] if perceptive else nan,
+            s_ref=s_arrays["sr"],
+            blocked_intervals=scenario.blocked_intervals(),
+            scenario=scenario.name,
+            method=method,
+        )
+
+
 def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyModel,
          progress: ProgressCallback | None, events: Any, base_measurement: str) -> RunLog:
     backend.reset(scenario.initial_base_pose, list(scenario.initial_arm_q))
     dt_act = backend.config.actuator_dt_s
     n_steps = int(math.floor(scenario.duration_s / dt_act + 1e-9))
 
-    # nodes
+    # the nodes' cycles
     teleop = TeleopFilter(scenario.teleop_config())
     joy = iter(scenario.joy_stream())
     next_joy = next(joy, None)
+    planning = PlanningCycle(model, scenario.planning_config(method))
+    estimation = EstimationCycle(model, EstimatorConfig(
+        method=_ESTIMATOR_METHOD[method],
+        characteristic_length_m=float(scenario.plan_value("characteristic_length_m"))))
+    control = ControlCycle(model, scenario.control_cycle_config(method))
     teleop_timer = _Periodic(1.0 / scenario.teleop_rate_hz())
     plan_timer = _Periodic(1.0 / float(scenario.plan_value("rate_hz")))
-    twist_timeout = float(scenario.plan_value("twist_timeout_s"))
     state_timer = _Periodic(1.0 / float(scenario.sim_value("state_rate_hz")))
     estimator_timer = _Periodic(1.0 / ESTIMATOR_RATE_HZ)
-    plan_config = scenario.plan_config()
-    estimator_config = EstimatorConfig(method=_ESTIMATOR_METHOD[method],
-                                       characteristic_length_m=plan_config.characteristic_length_m)
-    controller = make_controller(method, model, scenario.controller_config())
-    mount = model.pose_arm_base_in_base
-    mount_pair = (mount.rotation.copy(), mount.translation.copy())
-    control_period = 1.0 / float(scenario.controller_value("control_rate_hz"))
 
     odom = _OdometryState(base_measurement)
-    generator: PlanGenerator | None = None
-    estimator: SStarEstimator | None = None
-    estimate = None
-    twist = np.zeros(6)
-    t_twist: float | None = None
-    t_last_push: float | None = None
-    t_last_cycle: float | None = None
-    perceptive = method != "traditional"
-
-    rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca", "ss", "sb", "sa", "sr")}
-    nan7 = np.full(7, np.nan)
+    estimate: Estimate | None = None
+    estimate_plan = math.nan
+    recorder = _Recorder()
     yaw_true: float | None = None
     next_report = 1.0  # s
 
@@ -240,107 +314,46 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
         if published:
             state = backend.state()
             odom.update(state)
+        measurement = odom.measurement() if odom.base_pose is not None else None
         # joy_player -> spaceball_teleop
         while next_joy is not None and next_joy[0] <= t + _EPS_S:
             teleop.update(next_joy[1], next_joy[2], t)
             next_joy = next(joy, None)
         if teleop_timer.due(t):
-            twist = teleop.tick(t).twist
-            t_twist = t
+            out_teleop = teleop.tick(t)
+            planning.on_twist(out_teleop.twist, out_teleop.frame_id, t)
+            planning.on_operator(out_teleop.reason == "", t)
         # motion_plan
-        if plan_timer.due(t) and odom.base_pose is not None:
-            if generator is None:
-                generator = PlanGenerator(model, plan_config, base_pose=odom.base_pose, q_arm=odom.q_arm,
-                                          t0=t, d0=0.0)
-                t_last_push = t
-            dt_push = t - t_last_push
-            if dt_push > 0.0:
-                t_last_push = t
-                fresh = t_twist is not None and t - t_twist <= twist_timeout
-                if not perceptive:  # the time-indexed baseline does not wait: no backlog bound
-                    generator.set_progress(generator.plan.s_end)
-                generator.push(twist if fresh else np.zeros(6), dt_push)
+        if plan_timer.due(t):
+            tick = planning.tick(t, measurement.base_pose if measurement else None,
+                                 measurement.q_arm if measurement else None)
+            if tick.began and planning.plan is not None:
+                recorder.plan_began(planning.plan)
+        plan = planning.plan
         # perceptive_reference
-        if estimator_timer.due(t) and generator is not None and odom.base_pose is not None:
-            if estimator is None:
-                estimator = SStarEstimator(generator.plan, estimator_config, mount_pair)
-                odom.distance.d = float(generator.plan.at(0.0).d)  # anchor: measured d on the plan's origin
-            meas = odom.measurement()
-            pose = model.ee_pose_in_world(meas.base_pose, meas.q_arm)
-            estimate = estimator.update((meas.d, float(meas.base_pose[2])), pose, meas.q_arm, t=t,
-                                        base_pose=meas.base_pose)
-            if perceptive:  # the time-indexed baseline does not wait: its plan is not bounded by s*
-                generator.set_progress(estimate.s_star)
+        if estimator_timer.due(t) and plan is not None and measurement is not None:
+            estimate = estimation.step(plan, measurement, t)
+            estimate_plan = plan_id(plan)
+            planning.set_progress(estimate.s_star, estimate_plan)
         # coordination_controller: one cycle per state message
-        if published and generator is not None:
-            assert state is not None
-            dt_cycle = t - t_last_cycle if t_last_cycle is not None else control_period
-            if dt_cycle > 0.0:
-                t_last_cycle = t
-                command = controller.step(generator.plan, odom.measurement(), estimate if perceptive else None,
-                                          t, dt_cycle)
-                backend.set_base_velocity(float(command.v), float(command.omega))
-                backend.set_arm_velocities(command.qdot_arm)
-            else:
-                command = None
-        else:
-            command = None
+        out: CycleOutput | None = None
+        if published and measurement is not None:
+            out = control.step(plan if plan is not None else _NO_PLAN, estimate, estimate_plan, measurement, t)
+            if out is not None:
+                backend.set_base_velocity(float(out.command.v), float(out.command.omega))
+                backend.set_arm_velocities(out.command.qdot_arm)
         # record (at the state instants)
         if published:
             assert state is not None
             base_true = _true_base_pose(state, yaw_true)
             yaw_true = float(base_true[2])
-            q = np.asarray(state.q_arm_rad, dtype=float)
-            pose_true = model.ee_pose_in_world(base_true, q)
-            rec["t"].append(t)
-            rec["ee"].append(np.concatenate([pose_true.translation, quat_from_matrix(pose_true.rotation)]))
-            rec["base"].append(base_true)
-            rec["q"].append(q.copy())
-            if command is not None and not command.safe_stop:
-                rec["ee_d"].append(np.concatenate([command.p_ee_desired_in_world, command.quat_ee_desired_in_world]))
-            else:
-                rec["ee_d"].append(nan7)
-            if command is not None:
-                rec["cb"].append((float(command.v), float(command.omega)))
-                rec["ca"].append(np.asarray(command.qdot_arm, dtype=float).copy())
-                rec["sr"].append(float(command.s_ref) if not command.safe_stop else math.nan)
-            else:
-                rec["sr"].append(math.nan)
-                rec["cb"].append((0.0, 0.0))
-                rec["ca"].append(np.zeros(7))
-            if perceptive and estimate is not None:
-                rec["ss"].append(estimate.s_star)
-                rec["sb"].append(estimate.s_b)
-                rec["sa"].append(estimate.s_a)
-            else:
-                rec["ss"].append(math.nan)
-                rec["sb"].append(math.nan)
-                rec["sa"].append(math.nan)
+            same = estimate is not None and plan is not None and abs(estimate_plan - plan_id(plan)) <= 1e-9
+            recorder.sample(t, state, base_true, model, out, estimate if same else None,
+                            plan_id(plan) if plan is not None else math.nan)
         if progress is not None and t + _EPS_S >= next_report:
             progress(t, scenario.duration_s)
             next_report += 1.0
         if k < n_steps:
             backend.step(n_steps=1)
 
-    if generator is None or len(generator.plan) < 2:
-        raise ScenarioError(f"{scenario.where}: the run produced no reference path (no operator motion?)")
-    rows = generator.plan.to_rows()
-    return RunLog(
-        t=np.array(rec["t"]),
-        ee_pose_measured=np.array(rec["ee"]),
-        base_pose=np.array(rec["base"]),
-        q_arm=np.array(rec["q"]),
-        ref_s=rows[:, COL_S],
-        ref_t=rows[:, COL_T],
-        ref_pose=np.concatenate([rows[:, SL_P_EE_W], rows[:, SL_QUAT_EE_W]], axis=1),
-        ee_pose_desired=np.array(rec["ee_d"]),
-        cmd_base=np.array(rec["cb"]),
-        cmd_arm=np.array(rec["ca"]),
-        s_star=np.array(rec["ss"]),
-        s_b=np.array(rec["sb"]),
-        s_a=np.array(rec["sa"]),
-        s_ref=np.array(rec["sr"]),
-        blocked_intervals=scenario.blocked_intervals(),
-        scenario=scenario.name,
-        method=method,
-    )
+    return recorder.log(scenario, method)

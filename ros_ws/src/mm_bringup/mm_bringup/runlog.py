@@ -17,13 +17,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 __all__ = [
     "BLOCK_SUBSYSTEMS",
     "BlockedInterval",
+    "join_plans",
     "RunLog",
     "RunLogError",
     "runlog_paths",
@@ -81,6 +82,40 @@ class BlockedInterval:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form ``{start_s, end_s, subsystem}``."""
         return {"start_s": self.start_s, "end_s": self.end_s, "subsystem": self.subsystem}
+
+
+def join_plans(plans: Sequence[tuple[float, np.ndarray]], reached: Mapping[float, float]
+               ) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """Every plan of a run joined into one reference path, s continued from one plan to the next.
+
+    Each operator stop (and each restart of the planner) begins a new plan at the robot, with s
+    from 0. A run is scored against the path it was asked to follow: each plan that another
+    followed is cut just past the largest s* measured on it (the stop dropped the rest, which the
+    robot was never meant to drive), and the next one continues 1 µm further along s.
+
+    Args:
+        plans: ``(name, table)`` per plan in order; the name is the plan's ``plan_t0``, the
+            table's first column is s [m] (the other columns are carried along).
+        reached: The largest s* measured on each plan, by name [m].
+
+    Returns:
+        The joined table (s shifted) and ``(name, s offset [m])`` per plan.
+    """
+    joined: list[np.ndarray] = []
+    offsets: list[tuple[float, float]] = []
+    offset = 0.0
+    for k, (name, table) in enumerate(plans):
+        table = np.array(table, dtype=float)
+        if k + 1 < len(plans) and name in reached:
+            table = table[: int(np.searchsorted(table[:, 0], reached[name], side="right")) + 1]
+        if joined:
+            offset = float(joined[-1][-1, 0]) + 1e-6 - float(table[0, 0])
+        offsets.append((name, offset))
+        table[:, 0] += offset
+        joined.append(table)
+    if not joined:
+        return np.empty((0, 0)), offsets
+    return np.concatenate(joined, axis=0), offsets
 
 
 def runlog_paths(path: Path | str) -> tuple[Path, Path]:

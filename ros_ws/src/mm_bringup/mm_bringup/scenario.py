@@ -28,7 +28,9 @@ from mm_bringup.joy_player import ON_END, JoyPlayerConfig
 from mm_bringup.joy_profiles import N_BUTTONS, JoyProfile, JoyProfileError
 from mm_bringup.runlog import BlockedInterval
 from mm_coordination.control import ControllerConfig
+from mm_coordination.cycle import ControlCycleConfig
 from mm_coordination.plan import PlanConfig
+from mm_coordination.planning import PlanningConfig
 from mm_coordination.teleop import TeleopConfig
 from mm_description import robot_params
 from mm_description.resources import find_share_dir
@@ -58,6 +60,7 @@ PLAN_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "rate_hz": (50.0, 1.0, 1000.0),  # Hz
     "chunk_period_s": (0.1, 0.01, 5.0),  # s (graph only)
     "twist_timeout_s": (0.3, 0.01, 10.0),  # s
+    "operator_timeout_s": (1.0, 0.05, 10.0),  # s
     "characteristic_length_m": (0.3, 0.01, 5.0),  # m
     "max_lead_s": (0.3, 0.01, 100.0),  # m of s
     "gain_per_s": (5.0, 0.1, 100.0),  # 1/s
@@ -401,6 +404,20 @@ class Scenario:
             max_lead_s=float(self.plan_value("max_lead_s")),
             gain_per_s=float(self.plan_value("gain_per_s")),
         )
+
+    def planning_config(self, method: str) -> PlanningConfig:
+        """motion_plan's cycle as the graph runs it for ``method`` (the baseline's backlog is unbounded)."""
+        return PlanningConfig(
+            plan=self.plan_config(),
+            twist_timeout_s=float(self.plan_value("twist_timeout_s")),
+            operator_timeout_s=float(self.plan_value("operator_timeout_s")),
+            limit_backlog=method != "traditional",
+        )
+
+    def control_cycle_config(self, method: str) -> ControlCycleConfig:
+        """coordination_controller's cycle for ``method`` (the node's default guards)."""
+        return ControlCycleConfig(method=method, controller=self.controller_config(),
+                                  period_s=1.0 / float(self.controller_value("control_rate_hz")))
 
     def controller_config(self) -> ControllerConfig:
         """The controller's configuration, as coordination_controller builds it."""

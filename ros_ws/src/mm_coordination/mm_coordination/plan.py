@@ -70,6 +70,8 @@ __all__ = [
     "SL_TWIST_EE_W",
     "SL_V_W",
     "integrate_base_pose",
+    "plan_id",
+    "same_plan",
 ]
 
 COL_S = 0
@@ -463,6 +465,20 @@ class PlanConfig:
             raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
         if self.capacity < 2:
             raise ValueError(f"capacity must be >= 2, got {self.capacity}")
+
+
+def plan_id(plan: Plan) -> float:
+    """The plan's name: its start time, the ``t`` of its first row [s] (NaN for an empty plan).
+
+    An s* estimate carries the name of the plan it was measured on, so that no node applies an s*
+    of one plan to another (a new plan after an operator stop or a restart begins at s = 0 again).
+    """
+    return float(plan._t[0]) if plan._n else math.nan
+
+
+def same_plan(plan: Plan, name: float) -> bool:
+    """Whether ``name`` (an estimate's ``plan_t0``) names ``plan``."""
+    return plan._n > 0 and abs(float(plan._t[0]) - name) <= 1e-9
 
 
 def integrate_base_pose(base_pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:

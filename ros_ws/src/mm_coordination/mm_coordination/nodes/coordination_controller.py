@@ -34,7 +34,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from mm_coordination.control import CONTROL_METHODS, Command, ControllerConfig, make_controller
+from mm_coordination.control import CONTROL_METHODS, Command, ControllerConfig
+from mm_coordination.cycle import ControlCycle, ControlCycleConfig, GuardConfig
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import (
@@ -44,17 +45,12 @@ from mm_coordination.nodes.convert import (
     table_from_msg,
 )
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import (
-    LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, plan_id, same_plan,
-)
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
-from mm_coordination.plan import Plan
-from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_number, warn_discovery
-
-# Our copy of the plan may trail perceptive_reference's by a chunk (10 Hz) or two [m of s].
-PLAN_COPY_LAG_S = 0.05
+from mm_coordination.plan import Plan, plan_id
+from mm_coordination.safety import warn_discovery
 
 PARAMS = [
     ParamSpec("method", "perceptive", "control law", choices=CONTROL_METHODS, read_only=True),
@@ -88,31 +84,35 @@ PARAMS = [
 
 
 class CoordinationControllerNode(Node):
-    """Thin adapter over the control laws of mm_coordination.control."""
+    """Thin adapter over :class:`mm_coordination.cycle.ControlCycle`."""
 
     def __init__(self) -> None:
         super().__init__("coordination_controller")
         self.p = declare_parameters(self, PARAMS)
         self.model = WholeBodyModel()
         self.arm_joints = list(self.model.params.arm_joints)
-        config = ControllerConfig(
-            gain_ee_per_s=self.p["gain_ee_per_s"], gain_base_per_s=self.p["gain_base_per_s"],
-            lead_max_s=self.p["lead_max_s"], lead_ramp_s=min(self.p["lead_ramp_s"], self.p["lead_max_s"]),
-            measurement_timeout_s=self.p["measurement_timeout_s"],
-            estimate_timeout_s=self.p["estimate_timeout_s"],
+        p = self.p
+        self.cycle_config = ControlCycleConfig(
+            method=p["method"],
+            controller=ControllerConfig(
+                gain_ee_per_s=p["gain_ee_per_s"], gain_base_per_s=p["gain_base_per_s"],
+                lead_max_s=p["lead_max_s"], lead_ramp_s=min(p["lead_ramp_s"], p["lead_max_s"]),
+                measurement_timeout_s=p["measurement_timeout_s"], estimate_timeout_s=p["estimate_timeout_s"],
+            ),
+            guards=GuardConfig(
+                joint_limit_margin_rad=p["joint_limit_margin_rad"], joint_limit_braking_s=p["joint_limit_braking_s"],
+                singularity_cond_slow=p["singularity_cond_slow"], singularity_cond_halt=p["singularity_cond_halt"],
+                singularity_horizon_s=p["singularity_horizon_s"],
+            ),
+            period_s=1.0 / p["control_rate_hz"],
         )
-        self.config = config
+        self.cycle = ControlCycle(self.model, self.cycle_config)
         self.receiver = PlanReceiver()
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.cycles = 0
         self.zero_cycles = 0
         warn_discovery(self.get_logger(), os.environ)
-        lower, upper = self.model.params.arm_limits.lower, self.model.params.arm_limits.upper
-        self.limit_guard = JointLimitGuard(lower, upper, self.p["joint_limit_margin_rad"],
-                                           self.p["joint_limit_braking_s"])
-        self.singularity_guard = SingularityGuard(self.p["singularity_cond_slow"],
-                                                  self.p["singularity_cond_halt"])
         self.last_input_error = ""
         self.qos_problems: dict[str, str] = {}
         self.cmd_pub = self._publisher(Twist, "/cmd_vel")
@@ -136,19 +136,16 @@ class CoordinationControllerNode(Node):
     def start_over(self) -> None:
         """The run's state as at start-up (a plan begun after a restart is kept): no estimate, no
         measurement, limiter at rest."""
-        self.controller = make_controller(self.p["method"], self.model, self.config)
+        self.cycle.start_over()
         self.state = MeasuredState(self.arm_joints)
         self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
-        self.generation = -1
         self.estimate: Estimate | None = None
         self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
-        self.anchored = False
-        self.t_last_cycle: float | None = None
-        self.period_s = 1.0 / self.p["control_rate_hz"]  # the usual cycle period, smoothed [s]
-        self.last: Command | None = None
-        self.limit_joints: tuple[str, ...] = ()
-        self.singularity = "ok"
-        self.condition = float("nan")
+
+    @property
+    def last(self) -> Command | None:
+        """The last cycle's command (None before the first cycle)."""
+        return self.cycle.last.command if self.cycle.last is not None else None
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -204,7 +201,7 @@ class CoordinationControllerNode(Node):
             self._input_error(f"rejected: {error}")
             return
         if self.p["trigger"] == "state":
-            self.cycle()
+            self.cycle_once()
 
     def on_odom(self, msg: Odometry) -> None:
         try:
@@ -216,83 +213,24 @@ class CoordinationControllerNode(Node):
     def on_timer(self) -> None:
         now = self.now_s()
         if self.p["trigger"] == "timer":
-            self.cycle()
-        elif self.t_last_cycle is None or now - self.t_last_cycle > self.p["measurement_timeout_s"]:
+            self.cycle_once()
+        elif self.cycle.t_last is None or now - self.cycle.t_last > self.p["measurement_timeout_s"]:
             self.publish_zero()  # no state is arriving: hold still, like a real driver's timeout
 
-    def cycle(self) -> None:
+    def cycle_once(self) -> None:
         now = self.now_s()
-        dt = now - self.t_last_cycle if self.t_last_cycle is not None else self.period_s
-        if dt <= 0.0:
-            return
-        self.t_last_cycle = now
-        # A late cycle (a loaded box, a burst of queued states) must not let the acceleration
-        # limiter take a bigger step: a cycle counts for at most twice the usual cycle period.
-        usual = self.period_s
-        self.period_s += 0.05 * (min(dt, 10.0 * usual) - usual)
-        dt = min(dt, 2.0 * usual)
         plan = self.receiver.plan
         if len(plan) and not self.state.plan_in_frame(plan_id(plan)):
             self.get_logger().warning("odometry restarted: holding still until a plan begun since then "
                                       "arrives", throttle_duration_sec=1.0)
             plan = Plan()  # made in the old odometry frame: nothing to track
-        if self.generation != self.receiver.generation:
-            self.generation = self.receiver.generation
-            self.controller.new_plan()
-            self.anchored = False
-        # An s* measured against another plan (the old one, after a motion_plan restart) would index
-        # this plan wrongly: until perceptive_reference reports on this plan there is no estimate.
-        # Nor is there while our copy of the plan falls short of s* by more than a chunk or two (a
-        # restarted controller receives the plan's history in a burst): the reference would start
-        # far behind the robot.
-        estimate = self.estimate
-        if estimate is not None and not (same_plan(plan, self.estimate_plan)
-                                         and estimate.s_star <= plan.s_end + PLAN_COPY_LAG_S):
-            estimate = None
-        if not self.anchored and len(plan) and (estimate is not None or self.p["method"] == "traditional"):
-            s0 = estimate.s_star if estimate is not None else 0.0
-            self.state.anchor_distance(plan.at(min(s0, plan.s_end)).d)
-            self.anchored = True
-        measurement = self.state.measurement()
-        if self.p["method"] == "traditional":
-            estimate = None
-        command = self.controller.step(plan, measurement, estimate, now, dt)
-        if measurement is not None and not command.safe_stop:
-            command = self.guard(command, measurement.base_pose, measurement.q_arm)
-        self.last = command
+        out = self.cycle.step(plan, self.estimate, self.estimate_plan, self.state.measurement(), now)
+        if out is None:
+            return
         self.cycles += 1
-        if command.safe_stop:
+        if out.command.safe_stop:
             self.zero_cycles += 1
-        self.publish_command(command, now, measurement)
-
-    def guard(self, command: Command, base_pose: np.ndarray, q_arm: np.ndarray) -> Command:
-        """Joint-limit and singularity guards (mm_coordination.safety) on one command."""
-        verdict = self.limit_guard.apply(q_arm, command.qdot_arm)
-        self.limit_joints = tuple(self.arm_joints[i] for i in verdict.stopped)
-        qdot = verdict.qdot
-        jac = self.model.jacobian_arm_world(base_pose, q_arm)
-        cond_now = condition_number(jac)
-        cond_next = cond_now
-        if cond_now > self.singularity_guard.cond_slow:
-            ahead = q_arm + qdot * self.p["singularity_horizon_s"]
-            cond_next = condition_number(self.model.jacobian_arm_world(base_pose, ahead))
-        sing = self.singularity_guard.factor(cond_now, cond_next)
-        self.singularity, self.condition = sing.state, sing.condition
-        self.controller.arm_guarded(sing.state != "ok")  # next cycle the base unstretches the arm
-        if not verdict.stopped and sing.scale == 1.0:
-            return command
-        # Only the arm's motion into the singularity is scaled: the base stays free to carry the arm
-        # back into its workspace (scaling the base too deadlocks a stretched arm, see docs/safety.md).
-        qdot = qdot * sing.scale
-        u_wheels = np.asarray(command.u_wheels, dtype=float)
-        self.controller.sent(np.concatenate([u_wheels, qdot]))  # the limiter continues from what went out
-        status = command.status
-        if self.limit_joints:
-            status = "joint_limit: " + ", ".join(self.limit_joints)
-        if sing.state != "ok":
-            status = f"singularity {sing.state} (cond {sing.condition:.0f})" + (
-                f"; {status}" if self.limit_joints else "")
-        return command._replace(qdot_arm=qdot, status=status)
+        self.publish_command(out.command, now, self.state.measurement())
 
     # ---------------------------------------------------------------- output
     def publish_command(self, command: Command, now: float, measurement) -> None:
@@ -315,12 +253,16 @@ class CoordinationControllerNode(Node):
             self.arm_array_pub.publish(Float64MultiArray(data=[float(v) for v in qdot]))
 
     def publish_zero(self) -> None:
-        self.controller.sent(np.zeros(self.controller.model.n_u))
+        self.cycle.hold_still()
         self.cmd_pub.publish(Twist())
         self.publish_arm(np.zeros(len(self.arm_joints)), self.now_s())
 
     def publish_status(self) -> None:
         command = self.last
+        out = self.cycle.last
+        limit_joints = ",".join(self.arm_joints[i] for i in out.limit_joints) if out is not None else ""
+        singularity = out.singularity if out is not None else "ok"
+        condition = out.condition if out is not None else math.nan
         status = DiagnosticStatus(name="mm/coordination_controller", hardware_id="mm")
         if command is None:
             status.level, status.message = DiagnosticStatus.WARN, "no cycle yet: waiting for /joint_states"
@@ -332,8 +274,8 @@ class CoordinationControllerNode(Node):
             status.message = "; ".join(self.qos_problems.values())
         values = {"method": self.p["method"], "cycles": str(self.cycles), "zero_cycles": str(self.zero_cycles),
                   "plan_samples": str(len(self.receiver.plan)),
-                  "joint_limit": ",".join(self.limit_joints), "singularity": self.singularity,
-                  "condition_number": f"{self.condition:.1f}", "last_input_error": self.last_input_error,
+                  "joint_limit": limit_joints, "singularity": singularity,
+                  "condition_number": f"{condition:.1f}", "last_input_error": self.last_input_error,
                   "qos_incompatible": "; ".join(self.qos_problems.values())}
         if command is not None:
             values.update(s_ref=f"{command.s_ref:.4f}", v=f"{command.v:.4f}", omega=f"{command.omega:.4f}",

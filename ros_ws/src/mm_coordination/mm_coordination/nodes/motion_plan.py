@@ -15,7 +15,6 @@ clock runs backwards (the stand-in restarted), a new plan starts at the robot as
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -32,11 +31,11 @@ from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, plan_id, same_plan
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
 from mm_coordination.nodes.state import MeasuredState
-from mm_coordination.operator import OperatorWatch
+from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.safety import warn_discovery
-from mm_coordination.plan import PlanConfig, PlanGenerator
+from mm_coordination.plan import PlanConfig
 
 PARAMS = [
     ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
@@ -58,15 +57,23 @@ PARAMS = [
 
 
 class MotionPlanNode(Node):
-    """Thin adapter over PlanGenerator."""
+    """Thin adapter over :class:`mm_coordination.planning.PlanningCycle`."""
 
     def __init__(self) -> None:
         super().__init__("motion_plan")
         self.p = declare_parameters(self, PARAMS)
         warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
-        self.generator: PlanGenerator | None = None
-        self.retired_plan = math.nan  # the name of the plan given up by the last start-over
+        self.planning = PlanningCycle(self.model, PlanningConfig(
+            plan=PlanConfig(
+                characteristic_length_m=self.p["characteristic_length_m"],
+                max_lead_s=self.p["max_lead_s"],
+                gain_per_s=self.p["gain_per_s"],
+            ),
+            twist_timeout_s=self.p["twist_timeout_s"],
+            operator_timeout_s=self.p["operator_timeout_s"],
+            limit_backlog=self.p["limit_backlog"],
+        ))
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
@@ -81,29 +88,17 @@ class MotionPlanNode(Node):
 
     def start_over(self) -> None:
         """As at start-up: the next plan starts at the robot as measured from now on."""
-        self._drop_plan()
+        self.planning.start_over()
         self.state = MeasuredState(self.model.params.arm_joints)
-        self.twist = np.zeros(6)
-        self.twist_frame = "odom"
-        self.t_twist: float | None = None
+        self.published_rows = 0
         self.t_last_chunk = -1e9
         self.last_reason = "waiting_for_state"
-        self.operator = OperatorWatch(self.p["operator_timeout_s"])  # its times are of the old clock too
 
     def end_plan(self, why: str) -> None:
         """The plan held ends here: the next one begins at the robot as measured then."""
-        if self.generator is not None:
-            self.get_logger().info(f"{why}: the plan ends at s = {self.generator.plan.s_end:.3f} m; the "
-                                   "next begins at the robot")
-        self._drop_plan()
-
-    def _drop_plan(self) -> None:
-        """No plan: the next timer tick begins one, never under the dropped plan's name."""
-        if self.generator is not None:
-            self.retired_plan = plan_id(self.generator.plan)
-        self.generator = None
-        self.published_rows = 0
-        self.t_last_push: float | None = None
+        line = self.planning.end_plan()
+        if line:
+            self.get_logger().info(f"{why}: {line}")
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -126,15 +121,12 @@ class MotionPlanNode(Node):
     def on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular
         twist = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
-        if not np.all(np.isfinite(twist)):
+        frame = "ee_link" if msg.header.frame_id == self.model.params.ee_link else "odom"
+        if not self.planning.on_twist(twist, frame, self.now_s()):
             self.get_logger().error("ee_twist_desired: non-finite twist ignored", throttle_duration_sec=1.0)
-            return
-        self.twist = twist
-        self.twist_frame = msg.header.frame_id or "odom"
-        self.t_twist = self.now_s()
 
     def on_operator(self, msg: Bool) -> None:
-        self.operator.on_flag(msg.data, self.now_s())
+        self.planning.on_operator(msg.data, self.now_s())
 
     def on_progress(self, msg: Float64MultiArray) -> None:
         try:
@@ -146,64 +138,37 @@ class MotionPlanNode(Node):
             return
         # Only progress along this plan bounds its backlog (after a restart of this node the old
         # plan's s* arrives until perceptive_reference has taken the new plan).
-        if self.generator is not None and self.p["limit_backlog"] and same_plan(self.generator.plan, plan_t0):
-            self.generator.set_progress(s_star)
-
-    def world_twist(self, now: float) -> np.ndarray:
-        if self.t_twist is None or now - self.t_twist > self.p["twist_timeout_s"]:
-            return np.zeros(6)
-        if self.twist_frame == self.model.params.ee_link and self.generator is not None:
-            rotation = self.generator.reference_rotation
-            return np.concatenate([rotation @ self.twist[:3], rotation @ self.twist[3:]])
-        return self.twist
+        self.planning.set_progress(s_star, plan_t0)
 
     def on_timer(self) -> None:
         now = self.now_s()
-        event = self.operator.step(now)
-        if event == "stop":  # stop where the robot is: never finish (or later catch up) the backlog
-            self.end_plan("operator stopped (deadman released, input stale or rejected, teleop gone)")
-        elif event == "start":  # the robot has stopped somewhat past the plan that ended it
-            self.end_plan("operator back")
-        if self.generator is None:
-            # A plan is named by its start time: after a restart of sim time the new plan must not
-            # take the old one's name, or an s* of the old plan in flight would pass for the new.
-            if not self.state.ready or abs(now - self.retired_plan) <= 1e-6:
-                return
-            config = PlanConfig(
-                characteristic_length_m=self.p["characteristic_length_m"],
-                max_lead_s=self.p["max_lead_s"],
-                gain_per_s=self.p["gain_per_s"],
-            )
-            self.generator = PlanGenerator(
-                self.model, config, base_pose=self.state.base_pose, q_arm=self.state.q_arm, t0=now, d0=0.0
-            )
-            self.t_last_push = now
-            self.get_logger().info(
-                f"plan starts at base {np.round(self.state.base_pose, 3).tolist()}, t = {now:.3f} s"
-            )
-        dt = now - (self.t_last_push if self.t_last_push is not None else now)
-        if dt <= 0.0:
+        state = self.state
+        tick = self.planning.tick(now, state.base_pose if state.ready else None, state.q_arm)
+        gen = self.planning.generator
+        if tick.ended:
+            self.get_logger().info(tick.ended)
+        if tick.began:
+            self.published_rows = 0
+            self.get_logger().info(f"plan starts at base {np.round(state.base_pose, 3).tolist()}, t = {now:.3f} s")
+        result = tick.result
+        if gen is None or result is None:
             return
-        self.t_last_push = now
-        if not self.p["limit_backlog"]:
-            self.generator.set_progress(self.generator.plan.s_end)
-        result = self.generator.push(self.world_twist(now), dt)
         self.last_reason = result.reason
         if result.reason == "backlog":
             self.get_logger().warn(
                 f"plan backlog {result.backlog_s:.3f} m at its bound: operator input refused until the "
                 "robot catches up", throttle_duration_sec=2.0,
             )
-        n = len(self.generator.plan)
+        n = len(gen.plan)
         if n > self.published_rows and (now - self.t_last_chunk >= self.p["chunk_period_s"]
                                         or self.published_rows == 0):
-            self.plan_pub.publish(plan_chunk_msg(self.generator.plan, self.published_rows, n))
+            self.plan_pub.publish(plan_chunk_msg(gen.plan, self.published_rows, n))
             self.published_rows = n
             self.t_last_chunk = now
 
     def publish_status(self) -> None:
         status = DiagnosticStatus(name="mm/motion_plan", hardware_id="mm")
-        gen = self.generator
+        gen = self.planning.generator
         if gen is None:
             status.level, status.message = DiagnosticStatus.WARN, "waiting for /joint_states and /odom"
         elif gen.holding:
@@ -217,7 +182,7 @@ class MotionPlanNode(Node):
                 samples=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
                 refused=str(gen.refused_count), holding=str(gen.holding).lower(),
             )
-        values["operator_stops"] = str(self.operator.stops)
+        values["operator_stops"] = str(self.planning.operator.stops)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -29,13 +29,12 @@ from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_msg
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import (
-    LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, plan_id, same_plan,
-)
+from mm_coordination.estimation import EstimationCycle
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
-from mm_coordination.perceptive import REASONS, EstimatorConfig, SStarEstimator
-from mm_coordination.plan import SL_P_EE_W
+from mm_coordination.perceptive import REASONS, EstimatorConfig
+from mm_coordination.plan import SL_P_EE_W, plan_id, same_plan
 
 REFERENCE_TOPIC = "/mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
@@ -83,11 +82,15 @@ class PerceptiveReferenceNode(Node):
         """As at start-up (a plan begun after a restart is kept): no estimate, nothing to resume from."""
         self.state = MeasuredState(self.model.params.arm_joints)
         self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
-        self.generation = -1
         self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
         self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
         self.t_started: float | None = None
-        self.estimator: SStarEstimator | None = None
+        self.estimation = EstimationCycle(self.model, EstimatorConfig(
+            method=METHOD_TO_ESTIMATOR[self.p["method"]],
+            characteristic_length_m=self.p["characteristic_length_m"],
+            window_ahead_s=self.p["window_ahead_s"],
+            window_back_s=self.p["window_back_s"],
+        ))
         self.last_reason = "no_plan"
 
     def now_s(self) -> float:
@@ -141,33 +144,25 @@ class PerceptiveReferenceNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def _make_estimator(self, measurement) -> SStarEstimator:
-        config = EstimatorConfig(
-            method=METHOD_TO_ESTIMATOR[self.p["method"]],
-            characteristic_length_m=self.p["characteristic_length_m"],
-            window_ahead_s=self.p["window_ahead_s"],
-            window_back_s=self.p["window_back_s"],
-        )
-        mount = self.model.pose_arm_base_in_base
-        estimator = SStarEstimator(self.receiver.plan, config, (mount.rotation, mount.translation))
-        s0 = 0.0
+    def _initial_s(self, measurement) -> float:
+        """Where the estimate of the plan held begins [m of s]: 0 for a fresh plan; the controller's
+        last s* when joining a plan under way (this node restarted); else s* recomputed once from
+        the measured EE over the whole plan."""
         plan = self.receiver.plan
         if self.resume is not None and same_plan(plan, self.resume[0]):
             s0 = min(self.resume[1], plan.s_end)
-            estimator.reset(s0)
             self.get_logger().info(f"resuming from the controller's last s* = {s0:.4f} m")
-        elif self._joining(plan, self.now_s()):
-            # Joining a plan under way with no s* to resume from: recompute s* from the measured
-            # outputs, once, over the whole plan (the EE sample nearest to the measured EE, ties to
-            # the largest s); later updates search a window around it.
+            return s0
+        if self._joining(plan, self.now_s()):
+            # Joining a plan under way with no s* to resume from: the EE sample nearest to the
+            # measured EE, ties to the largest s; later updates search a window around it.
             pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
             distance = np.linalg.norm(plan.rows[:, SL_P_EE_W] - pose.translation, axis=1)
             best = np.flatnonzero(distance <= distance.min() + 1e-4)
             s0 = float(plan.s[best[-1]])
-            estimator.reset(s0)
             self.get_logger().info(f"s* recomputed from the measured EE: {s0:.4f} m")
-        self.state.anchor_distance(self.receiver.plan.at(s0).d)
-        return estimator
+            return s0
+        return 0.0
 
     def on_timer(self) -> None:
         now = self.now_s()
@@ -181,24 +176,19 @@ class PerceptiveReferenceNode(Node):
             self.last_reason = "stale_measurement"
             self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)
             return
-        if self.estimator is None or self.generation != self.receiver.generation:
+        plan = self.receiver.plan
+        if not self.estimation.holds(plan):
             if self.t_started is None:
                 self.t_started = now
             # Joining a plan under way (a restart): wait a moment for the controller's last s* and
             # for the whole plan (its history arrives in a burst, so its length says nothing yet;
             # its age does). A fresh plan starts at s* = 0 and needs nobody's word.
-            plan = self.receiver.plan
             if (self._joining(plan, now) and not self._ready_to_join(plan)
                     and now - self.t_started < self.p["resume_wait_s"]):
                 self.last_reason = "waiting_for_resume"
                 return
-            self.estimator = self._make_estimator(measurement)
-            self.generation = self.receiver.generation
-        pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
-        estimate = self.estimator.update(
-            (measurement.d, float(measurement.base_pose[2])), pose, measurement.q_arm, t=now,
-            base_pose=measurement.base_pose,
-        )
+            self.estimation.begin(plan, self._initial_s(measurement))
+        estimate = self.estimation.step(plan, measurement, now)
         self.last_reason = estimate.reason
         row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
                          float(REASONS.index(estimate.reason)), plan_id(self.receiver.plan)]])
@@ -208,7 +198,7 @@ class PerceptiveReferenceNode(Node):
         level = DiagnosticStatus.OK if self.last_reason in ("tracking", "end_of_plan") else DiagnosticStatus.WARN
         status = DiagnosticStatus(name="mm/perceptive_reference", hardware_id="mm", level=level,
                                   message=self.last_reason)
-        est = self.estimator
+        est = self.estimation.estimator
         status.values = [KeyValue(key="reason", value=self.last_reason),
                          KeyValue(key="plan_samples", value=str(len(self.receiver.plan)))]
         if est is not None:

@@ -14,14 +14,15 @@ one (after a motion_plan restart the old s* would index the new plan metres too 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.nodes.convert import MessageError, table_from_msg, table_msg
-from mm_coordination.plan import ROW_SIZE, Plan, PlanError
+from mm_coordination.plan import ROW_SIZE, Plan, PlanError, plan_id, same_plan
+
+__all__ = ["LATCHED_QOS", "PLAN_FIELDS", "PLAN_QOS", "PLAN_TOPIC", "PlanReceiver", "plan_chunk_msg",
+           "plan_id", "same_plan"]
 
 PLAN_TOPIC = "/mm/plan"
 PLAN_FIELDS: tuple[str, ...] = (
@@ -48,16 +49,6 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-
-
-def plan_id(plan: Plan) -> float:
-    """The plan's name: its start time [s] (NaN for an empty plan)."""
-    return float(plan.t[0]) if len(plan) else math.nan
-
-
-def same_plan(plan: Plan, name: float) -> bool:
-    """Whether ``name`` (an s* estimate's ``plan_t0``) names ``plan``."""
-    return len(plan) > 0 and abs(plan_id(plan) - name) <= 1e-9
 
 
 def plan_chunk_msg(plan: Plan, start: int, stop: int | None = None) -> Float64MultiArray:
