@@ -59,7 +59,7 @@ def test_figure_eight_does_not_jump() -> None:
 def test_refines_between_samples_and_respects_plan_end() -> None:
     p = np.stack([np.linspace(0.0, 1.0, 11), np.zeros(11), np.zeros(11)], axis=1)
     plan = synthetic_plan(p, d=np.linspace(0.0, 1.0, 11), theta=np.zeros(11))
-    est = SStarEstimator(plan, EstimatorConfig(window_ahead_s=0.5))
+    est = SStarEstimator(plan, EstimatorConfig(window_ahead_s=0.5, base_tolerance_m=0.0))
     for s in (0.0, 0.03, 0.155, 0.29, 0.333):
         e = update_at(est, s, 0.0, np.array([s, 0.01, 0.0]))  # a little off the path: projected
         assert e.s_a == pytest.approx(s, abs=1e-12) and e.s_b == pytest.approx(s, abs=1e-12)
@@ -69,19 +69,39 @@ def test_refines_between_samples_and_respects_plan_end() -> None:
     assert e.s_star == pytest.approx(1.0) and e.reason == "end_of_plan"
 
 
-def test_stationary_base_segment_does_not_deadlock() -> None:
-    """The base waits in its plan over s in [0.2, 0.5] while the EE moves: s_b is the run's far end."""
+@pytest.mark.parametrize("tolerance", [0.0, 0.02])
+def test_stationary_base_segment_does_not_deadlock(tolerance: float) -> None:
+    """The base waits in its plan over s in [0.2, 0.5] while the EE moves: s_b is the run's far end
+    (exactly, with no tolerance; within the tolerance and one sample beyond it, with one)."""
     n = 101
     p = np.stack([np.linspace(0.0, 1.0, n), np.zeros(n), np.zeros(n)], axis=1)
     s = np.linspace(0.0, 1.0, n)
     d = np.where(s < 0.2, s, np.where(s < 0.5, 0.2, s - 0.3))
     plan = synthetic_plan(p, d=d, theta=np.zeros(n))
-    est = SStarEstimator(plan)
+    est = SStarEstimator(plan, EstimatorConfig(base_tolerance_m=tolerance))
     for s_arm in np.linspace(0.0, 0.45, 46):
         e = update_at(est, min(s_arm, 0.2), 0.0, np.array([s_arm, 0.0, 0.0]))
-    assert e.s_b == pytest.approx(0.5, abs=1e-9)  # largest consistent s, not 0.2
+    assert 0.5 - 1e-9 <= e.s_b <= 0.5 + tolerance + 1e-9  # largest consistent s, not 0.2
     assert e.s_star == pytest.approx(0.45, abs=1e-9)  # min(s_b, s_a) follows the arm: no deadlock
     assert e.reason == "arm_lagging"  # the arm is the one behind (the base may go on up to 0.5)
+
+
+def test_base_tolerance_is_measured_from_the_best_match_and_does_not_creep() -> None:
+    """A base standing still on a plan that moves it: s_b settles within the tolerance of the true
+    projection and stays there over many updates (the band is measured from the local best match,
+    not from the previous answer), and follows the base when it moves on."""
+    n = 401
+    p = np.stack([np.linspace(0.0, 2.0, n), np.zeros(n), np.zeros(n)], axis=1)
+    plan = synthetic_plan(p, d=np.linspace(0.0, 2.0, n), theta=np.zeros(n))
+    tol = 0.02
+    est = SStarEstimator(plan, EstimatorConfig(base_tolerance_m=tol, window_ahead_s=0.5))
+    for _ in range(200):
+        e = update_at(est, 0.3, 0.0, np.array([0.6, 0.0, 0.0]))  # EE far ahead: s_b decides
+    assert 0.3 + tol - 0.005 - 1e-9 <= e.s_b <= 0.3 + tol + 1e-9
+    assert e.s_star == pytest.approx(e.s_b)
+    for d in np.linspace(0.3, 0.5, 41):
+        e = update_at(est, d, 0.0, np.array([0.6, 0.0, 0.0]))
+    assert 0.5 + tol - 0.005 - 1e-9 <= e.s_b <= 0.5 + tol + 1e-9
 
 
 def test_s_star_monotone_when_a_subsystem_goes_back() -> None:
@@ -122,12 +142,13 @@ def test_blocked_reason_after_stall_and_no_plan() -> None:
     p = np.stack([np.linspace(0.0, 1.0, n), np.zeros(n), np.zeros(n)], axis=1)
     plan = synthetic_plan(p, d=np.linspace(0.0, 1.0, n), theta=np.zeros(n))
     est = SStarEstimator(plan, EstimatorConfig(stall_time_s=0.3))
-    reasons = [update_at(est, 0.3, 0.0, np.array([0.3 + 0.02 * min(k, 1), 0.0, 0.0]), t=0.01 * k).reason for k in range(50)]
+    reasons = [update_at(est, 0.3, 0.0, np.array([0.3 + 0.05 * min(k, 1), 0.0, 0.0]), t=0.01 * k).reason for k in range(50)]
     assert reasons[5] == "base_lagging" and reasons[-1] == "blocked"
 
 
 def test_cost_is_bounded_by_window_not_plan_length() -> None:
-    """Counting plan rows read: the search touches a bounded block whatever the plan length."""
+    """Counting plan rows read: an update reads three search windows (the base's and the EE's
+    matches, the base's tolerance scan) whatever the plan length."""
     n = 200_001
     p = np.stack([np.linspace(0.0, 200.0, n), np.zeros(n), np.zeros(n)], axis=1)
     plan = synthetic_plan(p, d=np.linspace(0.0, 200.0, n), theta=np.zeros(n))
@@ -145,7 +166,8 @@ def test_cost_is_bounded_by_window_not_plan_length() -> None:
     est = SStarEstimator(plan)
     est.reset(150.0)
     update_at(est, 150.0, 0.0, np.array([150.0, 0.0, 0.0]))
-    assert 0 < CountingRows.reads < 200
+    window_rows = int(EstimatorConfig().window_ahead_s / 0.001) + 2  # samples 1 mm apart
+    assert 0 < CountingRows.reads <= 3 * window_rows
 
 
 def test_travelled_distance_integrator() -> None:
@@ -167,5 +189,33 @@ def test_travelled_distance_integrator() -> None:
 def test_config_validation() -> None:
     with pytest.raises(ValueError, match="method"):
         EstimatorConfig(method="joints")
-    with pytest.raises(ValueError, match="window_back_s"):
-        EstimatorConfig(window_back_s=-1.0)
+    with pytest.raises(ValueError, match="window_ahead_s"):
+        EstimatorConfig(window_ahead_s=-1.0)
+
+
+def test_reversal_is_followed_leg_by_leg() -> None:
+    """An operator reversal: the EE path runs out along x and back over itself. The estimate stays
+    on the leg being driven (the out leg ahead in s is taken before the return leg that passes the
+    same points), and follows the return leg after the turn."""
+    out = np.linspace(0.0, 0.3, 61)
+    back = np.linspace(0.3, 0.1, 41)[1:]
+    x = np.concatenate([out, back])
+    p = np.stack([x, 0.001 * np.arange(x.size) / x.size, np.zeros(x.size)], axis=1)  # a hair apart
+    plan = synthetic_plan(p, d=np.zeros(x.size), theta=np.zeros(x.size))
+    est = SStarEstimator(plan)
+    for i in range(0, x.size, 2):
+        e = update_at(est, 0.0, 0.0, p[i])
+        assert e.s_a == pytest.approx(plan.s[i], abs=2e-3), i
+
+
+def test_a_cut_corner_does_not_hold_the_estimate() -> None:
+    """A subsystem that cut a sharp corner of its path (its lag) is found past the corner: the
+    search takes the best match of the window, not the first local minimum at the corner."""
+    leg1 = np.stack([np.linspace(0.0, 0.1, 51), np.zeros(51), np.zeros(51)], axis=1)
+    leg2 = np.stack([np.full(50, 0.1), np.linspace(0.002, 0.1, 50), np.zeros(50)], axis=1)
+    p = np.concatenate([leg1, leg2])
+    plan = synthetic_plan(p, d=np.zeros(len(p)), theta=np.zeros(len(p)))
+    est = SStarEstimator(plan)
+    update_at(est, 0.0, 0.0, p[45])
+    e = update_at(est, 0.0, 0.0, np.array([0.098, 0.05, 0.0]))  # inside the corner, 2 mm off leg 2
+    assert e.s_a == pytest.approx(0.15, abs=2e-3)

@@ -146,6 +146,8 @@ class ControllerConfig:
         gain_arm_nullspace_per_s: Null-space pull of the perceptive arms toward the planned joints [1/s].
         lead_max_s: Largest lead of s_ref over s* [m of s].
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
+        lead_arm_s: Largest lead of the arm's own reference over the arm's measured progress s_a
+            [m of s].
         end_decel_s_per_s2: Deceleration of s_ref into the plan end [m/s^2 of s].
         measurement_timeout_s: Older measurements give the safe state [s].
         estimate_timeout_s: Older s* estimates give the safe state [s].
@@ -176,6 +178,7 @@ class ControllerConfig:
     gain_arm_nullspace_per_s: float = 1.0
     lead_max_s: float = 0.03
     lead_ramp_s: float = 0.01
+    lead_arm_s: float = 0.015
     end_decel_s_per_s2: float = 1.0
     measurement_timeout_s: float = 0.2
     estimate_timeout_s: float = 0.2
@@ -199,6 +202,7 @@ class ControllerConfig:
             "gain_base_per_s",
             "lead_max_s",
             "lead_ramp_s",
+            "lead_arm_s",
             "end_decel_s_per_s2",
             "measurement_timeout_s",
             "estimate_timeout_s",
@@ -293,6 +297,7 @@ class Controller:
         ju = model.J_u
         self._ju = (float(ju[0, 0]), float(ju[0, 1]), float(ju[1, 0]), float(ju[1, 1]))
         self._buf = np.empty(ROW_SIZE)
+        self._arm_buf = np.empty(ROW_SIZE)
         self._error = np.empty(6)
         self._abs = np.empty(model.n_u)
         self.reset()
@@ -586,29 +591,25 @@ class PerceptiveController(Controller):
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
 
-    def _advance(self, plan: Plan, s_star: float, dt: float) -> tuple[float, float, str, int]:
-        """Move s_ref; returns (s_ref, s_ref_dot, status, plan segment of the previous s_ref)."""
+    def _governed(self, plan: Plan, sigma: float, progress: float, lead: float,
+                  dt: float) -> tuple[float, float, float, int]:
+        """Advance a governed reference ``sigma`` [m of s] by one period ``dt`` [s].
+
+        It runs at the plan's nominal pace, slowed to a stop over ``lead_ramp_s`` as it comes to
+        lead ``progress`` by ``lead``, and braked into the plan end.
+
+        Returns:
+            (new sigma, its rate [m of s per s], the governor's factor in [0, 1], the plan segment
+            of the old sigma).
+        """
         cfg = self.config
-        s_ref = self._s_ref if self._s_ref is not None else s_star
         n = len(plan)
-        s_end = plan.s_end
-        i, _ = plan.segment_at(s_ref)
+        i, _ = plan.segment_at(sigma)
         sdot_nom = float(plan._rows[min(i + 1, n - 1), COL_SDOT])
-        ratio = (cfg.lead_max_s - (s_ref - s_star)) / cfg.lead_ramp_s
-        ratio = min(1.0, max(0.0, ratio))
-        sdot = sdot_nom * ratio
-        brake = math.sqrt(2.0 * cfg.end_decel_s_per_s2 * max(s_end - s_ref, 0.0))
-        sdot = min(sdot, brake)
-        s_ref = min(s_ref + sdot * dt, s_end)
-        self._s_ref = s_ref
-        if s_ref >= s_end:
-            status = "end_of_plan"
-            sdot = 0.0
-        elif ratio < 1.0:
-            status = "governed"
-        else:
-            status = "tracking"
-        return s_ref, sdot, status, i
+        ratio = min(1.0, max(0.0, (lead - (sigma - progress)) / cfg.lead_ramp_s))
+        brake = math.sqrt(2.0 * cfg.end_decel_s_per_s2 * max(plan.s_end - sigma, 0.0))
+        new = max(min(sigma + min(sdot_nom * ratio, brake) * dt, plan.s_end), sigma)
+        return new, (new - sigma) / dt, ratio, i
 
     def step(self, plan: Plan, measurement: Measurement | None, estimate: Estimate | None, t_now: float, dt: float) -> Command:
         cfg = self.config
@@ -627,13 +628,31 @@ class PerceptiveController(Controller):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
         if plan.s_end <= 0.0:
             return self._hold(plan, 0.0, dt)
-        s_ref, sdot_ref, status, segment = self._advance(plan, estimate.s_star, dt)
+        # The reference of both subsystems, held within lead_max_s of s*: it waits for the slower one.
+        s_prev = self._s_ref if self._s_ref is not None else estimate.s_star
+        s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, cfg.lead_max_s, dt)
+        self._s_ref = s_ref
+        if s_ref >= plan.s_end:
+            status = "end_of_plan"
+        elif ratio < 1.0:
+            status = "governed"
+        else:
+            status = "tracking"
         stopped = self._plan_stopped(plan, t_now) and status == "end_of_plan"
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
         point = PlanPoint(plan._interpolate(i, alpha, self._buf), i)
         row = point.row
         sdot_nom = float(row[COL_SDOT])
-        scale = sdot_ref / sdot_nom if sdot_nom > 1e-12 else 0.0
+        scale = rate_ref / sdot_nom if sdot_nom > 1e-12 and status != "end_of_plan" else 0.0
+        # The arm's own reference leads the arm's measured progress by at most lead_arm_s: a light,
+        # fast arm tracks within millimetres, so a larger gap means it is blocked, and an arm driven
+        # centimetres into an obstacle shoves the whole robot.
+        arm_row, arm_point = row, point
+        s_arm = estimate.s_a + cfg.lead_arm_s
+        if s_arm < s_ref:
+            j, beta = plan._segment_near(s_arm, segment)
+            arm_row = plan._interpolate(j, beta, self._arm_buf)
+            arm_point = PlanPoint(arm_row, j)
         model = self.model
         u = np.empty(model.n_u)
         # base: eq. 16 on (d, theta)
@@ -666,7 +685,7 @@ class PerceptiveController(Controller):
         u[0] = ju_inv[0] * v + ju_inv[1] * omega
         u[1] = ju_inv[2] * v + ju_inv[3] * omega
         jac_arm = jac[:, model._arm_idx_v]
-        u0 = row[SL_Q_ARM] - q
+        u0 = arm_row[SL_Q_ARM] - q
         # At the end of a stopped plan the base may rest off its planned pose (base_settle_m), so
         # the planned joints are no target any more: the pull toward them would keep the arm
         # moving in its null space for seconds.
@@ -682,8 +701,8 @@ class PerceptiveController(Controller):
                 u0 += cfg.arm_resolver.joint_limit_gain * push
         k_a = cfg.gain_ee_per_s
         if self.compensate:
-            twist = row[SL_TWIST_EE_W] * scale
-            err = self._pose_error(point, pose.translation, pose.rotation)
+            twist = arm_row[SL_TWIST_EE_W] * scale
+            err = self._pose_error(arm_point, pose.translation, pose.rotation)
             err *= k_a
             twist += err
             twist -= jac[:, 0:3:2] @ measurement.base_velocity
@@ -704,9 +723,9 @@ class PerceptiveController(Controller):
             rot6[3:, 3:] = rot_t
             jac_a = rot6 @ jac_arm
             err = self._error
-            err[:3] = row[SL_P_EE_A] - position_a
-            err[3:] = pin.log3(matrix_from_quat(row[SL_QUAT_EE_A]) @ rotation_a.T)
-            twist = jac_a @ (row[SL_QDOT_ARM] * scale) + k_a * err
+            err[:3] = arm_row[SL_P_EE_A] - position_a
+            err[3:] = pin.log3(matrix_from_quat(arm_row[SL_QUAT_EE_A]) @ rotation_a.T)
+            twist = jac_a @ (arm_row[SL_QDOT_ARM] * scale) + k_a * err
             u[2:] = self._solve_arm(jac_a, twist, u0)
         if self._arm_guarded:
             # Near the singularity the arm's demand blows up; one common saturation factor would then
@@ -715,10 +734,10 @@ class PerceptiveController(Controller):
             if peak > 1.0:
                 u[2:] /= peak
         if stopped:
-            u, status = self._rest(u, point, pose, measurement.base_velocity)
+            u, status = self._rest(u, arm_point, pose, measurement.base_velocity)
         else:
             self._resting = False
-        return self._finish(u, point, s_ref, status, dt)
+        return self._finish(u, arm_point, s_ref, status, dt)
 
 
 def make_controller(method: str, model: WholeBodyModel, config: ControllerConfig | None = None) -> Controller:

@@ -1,15 +1,21 @@
 """The perceptive reference s* (eq. 15): where along the plan the base and the arm actually are.
 
-``s_b`` is the base's progress in its (d, theta) plan, ``s_a`` the arm's, ``s* = min(s_b, s_a)``.
-The search avoids the four traps of design.md section 4:
+``s_b`` is the base's progress in its plan, ``s_a`` the arm's, ``s* = min(s_b, s_a)``.
+The search avoids the four traps of the method (docs/coordination.md):
 
-1. Windowed search around the previous estimate, located by binary search: the cost of one update
-   does not grow with plan length, and a self-intersecting path cannot make the estimate jump.
-2. Ties (a subsystem standing still in its plan over [s1, s2]) resolve to the largest s of the
-   tied run that holds the best match, so a waiting base does not deadlock ``min()``.
+1. A bounded window ahead of the previous best match, located by binary search: the cost of one
+   update does not grow with plan length, and a self-intersecting path cannot make it jump. In
+   the window the first stretch of the plan that fits the measurement about as well as the best
+   one wins: where the path doubles back on itself (an operator reversal) that is the leg being
+   driven, and a subsystem that cut a sharp corner is found past it.
+2. Ties: every s whose match is within a tolerance of the best one counts as a tie, and the
+   largest wins; for the base, also every s of the window at which it stands within the tolerance
+   of the plan. So a subsystem whose plan barely moves it, or which skipped an excursion of the
+   ideal robot that the other subsystem absorbed, never holds s*.
 3. The measurement is projected onto each plan segment (weighted least squares), and the result
    never passes the plan end.
-4. s* is monotone (a ratchet): it never runs backwards, so a released subsystem resumes forward.
+4. Every progress is monotone: s_b, s_a and s* never run backwards, so a released subsystem
+   resumes forward.
 
 ``s_a`` has two definitions (``EstimatorConfig.method``):
 
@@ -122,10 +128,19 @@ class EstimatorConfig:
     Attributes:
         method: ``"compensated"`` (EE progress in the world) or ``"paper"`` (arm in its own frame).
         characteristic_length_m: L weighting rotations against positions [m].
-        window_back_s: Search window behind the previous estimate [m of s].
         window_ahead_s: Search window ahead of the previous estimate [m of s].
         max_window_samples: Cap on the samples searched (keeps the cost bounded when samples are dense).
-        tie_tolerance_m: Matches within this (root of the cost difference) of the best count as ties [m].
+        ambiguity_m: Where several stretches of the plan in the search window match the measurement
+            within this of the best match (a path that doubles back on itself), the first one in s
+            is taken [m].
+        base_tolerance_m: How far along its path the base may be from a plan sample and still count as
+            there [m] (pose distance ``(x, y, L theta)``, or ``(d, L theta)`` for the paper's form).
+            Every s whose match is within this of the best counts as a tie, and the largest tied
+            s wins: where the plan barely moves the base, a base standing still is at the far end
+            of that stretch, not held at its start by millimetres of slip. For ``compensated``,
+            the arm absorbs a base deviation of this size through the measured base.
+        ee_tolerance_m: The same for the EE (``compensated``) or the arm's EE in its base frame
+            (``paper``) [m]; small, since the EE is the task.
         lag_tolerance_s: ``|s_b - s_a|`` above which one subsystem is reported lagging [m of s].
         end_tolerance_s: Within this of the plan end, the reason is ``"end_of_plan"`` [m of s].
         stall_time_s: s* not advancing by ``stall_distance_s`` for this long is ``"blocked"`` [s].
@@ -135,10 +150,11 @@ class EstimatorConfig:
 
     method: str = "compensated"
     characteristic_length_m: float = 0.3
-    window_back_s: float = 0.05
     window_ahead_s: float = 0.15
     max_window_samples: int = 400
-    tie_tolerance_m: float = 1e-4
+    ambiguity_m: float = 0.005
+    base_tolerance_m: float = 0.005
+    ee_tolerance_m: float = 1e-4
     lag_tolerance_s: float = 0.01
     end_tolerance_s: float = 2e-3
     stall_time_s: float = 0.3
@@ -150,7 +166,6 @@ class EstimatorConfig:
             raise ValueError(f"method must be 'compensated' or 'paper', got {self.method!r}")
         for name in (
             "characteristic_length_m",
-            "window_back_s",
             "window_ahead_s",
             "lag_tolerance_s",
             "end_tolerance_s",
@@ -161,8 +176,10 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
-        if not (math.isfinite(self.tie_tolerance_m) and self.tie_tolerance_m >= 0.0):
-            raise ValueError(f"tie_tolerance_m must be finite and >= 0, got {self.tie_tolerance_m}")
+        for name in ("ambiguity_m", "base_tolerance_m", "ee_tolerance_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.max_window_samples < 2:
             raise ValueError(f"max_window_samples must be >= 2, got {self.max_window_samples}")
 
@@ -197,6 +214,8 @@ class SStarEstimator:
         """Forget the history; the next search starts around s0 [m]."""
         self._s_b = float(s0)
         self._s_a = float(s0)
+        self._m_b = float(s0)  # the best matches, which seed the next searches
+        self._m_a = float(s0)
         self._s_star = float(s0)
         self._t_last_progress: float | None = None
         self._s_at_last_progress = float(s0)
@@ -209,91 +228,84 @@ class SStarEstimator:
 
     # ------------------------------------------------------------- matching
     def _search(
-        self, cols: slice, feature: list[float], weights: tuple[float, ...], s_prev: float, quat: bool
-    ) -> tuple[float, float]:
-        """Best (largest among ties) s near s_prev, and its cost.
+        self, cols: slice, feature: list[float], weights: tuple[float, ...], s_seed: float, quat: bool,
+        tolerance: float,
+    ) -> tuple[float, float, float]:
+        """The match at or ahead of ``s_seed``: (s of the best match, largest s within ``tolerance``
+        [m] of it, the best match's cost).
 
-        A local walk over plan segments inside the window ``[s_prev - window_back_s,
-        s_prev + window_ahead_s]`` (at most ``max_window_samples``): backwards while the match
-        improves, then forwards while it improves or ties. Segments are read in small blocks, so
-        a call costs a few segments however long the plan is, and the walk cannot jump to a far
-        part of a self-intersecting path.
+        Every plan segment in the window ``[s_seed, s_seed + window_ahead_s]`` (at most
+        ``max_window_samples``) is matched at once, by projection (trap 3), forwards only:
+        progress along a plan never runs back (trap 4, for each subsystem). The best match is the
+        first basin, in s, whose cost comes within ``ambiguity_m`` of the window's best: where the
+        path doubles back on itself (an operator reversal) both branches fit the measurement and
+        the nearer one in s is the one being driven, while a subsystem that cut a sharp corner of
+        its path is found past the corner, not held at it. Then, from the best match, forwards while
+        the match stays within ``tolerance`` of it (trap 2). The caller seeds the next search with
+        the best match, not with the band's end, so the band never creeps forward from one update to
+        the next; the window bounds the cost of a search whatever the plan length (trap 1).
         """
         plan = self.plan
         n = plan._n
         s_all = plan._s
-        rows = plan._rows
         cfg = self.config
-        m = len(feature)
+        f = np.asarray(feature, dtype=float)
+        w = np.asarray(weights, dtype=float)
         if n == 1:
-            p0 = rows[0, cols].tolist()
-            return float(s_all[0]), sum(weights[i] * (feature[i] - p0[i]) ** 2 for i in range(m))
-        j0 = int(s_all[:n].searchsorted(s_prev, side="right")) - 1
-        j0 = min(max(j0, 0), n - 2)
-        s_lo = s_prev - cfg.window_back_s
-        s_hi = s_prev + cfg.window_ahead_s
-        k_min = max(j0 - cfg.max_window_samples // 4, 0)
-        k_max = min(j0 + cfg.max_window_samples, n - 2)
-        # one block of points around j0 (a walk usually visits 3-4 segments), extended on demand
-        b_lo = max(j0 - 2, 0)
-        b_hi = min(j0 + 6, n - 1)
-        pts = rows[b_lo : b_hi + 1, cols].tolist()
+            s0 = float(s_all[0])
+            r = f - plan._rows[0, cols]
+            return s0, s0, float((r * r) @ w)
+        s_view = s_all[:n]
+        j0 = min(max(int(s_view.searchsorted(s_seed, side="right")) - 1, 0), n - 2)
+        j1 = int(s_view.searchsorted(s_seed + cfg.window_ahead_s, side="right"))
+        j1 = min(max(j1, j0 + 1), j0 + cfg.max_window_samples, n - 1)  # segments j0 .. j1 - 1
+        pts = plan._rows[j0 : j1 + 1, cols]
+        if quat and float(f[3:7] @ pts[0, 3:7]) < 0.0:
+            f[3:7] = -f[3:7]
+        a = pts[:-1]
+        d = pts[1:] - a
+        r = f - a
+        dd = (d * d) @ w
+        num = (d * r) @ w
+        rr = (r * r) @ w
+        flat = dd <= 1e-18
+        alpha = np.where(flat, 1.0, np.clip(num / np.where(flat, 1.0, dd), 0.0, 1.0))
+        cost = rr - alpha * (2.0 * num - alpha * dd)
+        # the first basin within the ambiguity of the best: its first segment, then down its slope
+        c_min = float(cost.min())
+        k = int(np.argmax(cost <= c_min + cfg.ambiguity_m * cfg.ambiguity_m + 1e-12))
+        m = cost.size
+        while k + 1 < m and cost[k + 1] < cost[k] - 1e-9 * cost[k]:
+            k += 1
+        best_c = float(cost[k])
+        s_seg = s_view[j0 : j1 + 1]
+        s_best = float(s_seg[k] + alpha[k] * (s_seg[k + 1] - s_seg[k]))
+        # from it, forwards while the match stays within the tolerance: the largest such s wins
+        within = cost[k:] <= best_c + tolerance * tolerance + 1e-9 * best_c
+        band = k + (int(np.argmin(within)) - 1 if not within.all() else within.size - 1)
+        s_band = float(s_seg[band] + alpha[band] * (s_seg[band + 1] - s_seg[band]))
+        return s_best, max(s_band, s_best), best_c
 
-        if quat:
-            ref = pts[j0 - b_lo]
-            if feature[3] * ref[3] + feature[4] * ref[4] + feature[5] * ref[5] + feature[6] * ref[6] < 0.0:
-                for i in range(3, 7):
-                    feature[i] = -feature[i]
-        rng = range(m)
+    def _farthest_within(self, cols: slice, feature: list[float], weights: tuple[float, ...], s_from: float,
+                         tolerance: float) -> float:
+        """The largest sample s in ``(s_from, s_from + window_ahead_s]`` whose plan feature lies
+        within ``tolerance`` [m] of the measured one, or ``s_from`` if none does.
 
-        def segment(a: list[float], b: list[float]) -> tuple[float, float]:
-            dd = num = rr = 0.0
-            for i in rng:
-                w = weights[i]
-                d = b[i] - a[i]
-                r = feature[i] - a[i]
-                dd += w * d * d
-                num += w * d * r
-                rr += w * r * r
-            if dd > 1e-18:
-                alpha = num / dd
-                alpha = 0.0 if alpha < 0.0 else (1.0 if alpha > 1.0 else alpha)
-            else:
-                alpha = 1.0
-            return rr - alpha * (2.0 * num - alpha * dd), alpha
-
-        tol_abs = cfg.tie_tolerance_m * cfg.tie_tolerance_m
-        best_k = j0
-        best_c, best_a = segment(pts[j0 - b_lo], pts[j0 - b_lo + 1])
-        k = j0 - 1
-        while k >= k_min and s_all[k + 1] >= s_lo:
-            if k < b_lo:  # extend the block backwards
-                new_lo = max(k - 15, 0)
-                pts = rows[new_lo:b_lo, cols].tolist() + pts
-                b_lo = new_lo
-            c, a = segment(pts[k - b_lo], pts[k - b_lo + 1])
-            if c < best_c - (tol_abs + 1e-9 * best_c):
-                best_k, best_c, best_a = k, c, a
-                k -= 1
-            else:
-                break
-        k = best_k + 1
-        while k <= k_max and s_all[k] <= s_hi:
-            if k + 1 > b_hi:  # extend the block forwards
-                new_hi = min(k + 16, n - 1)
-                pts = pts + rows[b_hi + 1 : new_hi + 1, cols].tolist()
-                b_hi = new_hi
-            c, a = segment(pts[k - b_lo], pts[k - b_lo + 1])
-            if c <= best_c + tol_abs + 1e-9 * best_c:  # better or tied: the larger s wins (trap 2)
-                best_k, best_a = k, a
-                if c < best_c:
-                    best_c = c
-                k += 1
-            else:
-                break
-        s0 = float(s_all[best_k])
-        s1 = float(s_all[best_k + 1])
-        return s0 + best_a * (s1 - s0), best_c
+        The base is where the plan wants it for such an s, whatever the plan did in between: a
+        heavy base that skipped an excursion of the ideal base (the arm absorbed it) is not behind.
+        """
+        plan = self.plan
+        n = plan._n
+        s_all = plan._s[:n]
+        lo = int(s_all.searchsorted(s_from, side="right"))
+        hi = min(int(s_all.searchsorted(s_from + self.config.window_ahead_s, side="right")),
+                 lo + self.config.max_window_samples)
+        if hi <= lo:
+            return s_from
+        diff = plan._rows[lo:hi, cols] - np.asarray(feature)
+        cost = (diff * diff) @ np.asarray(weights)
+        inside = np.flatnonzero(cost <= tolerance * tolerance)
+        return float(s_all[lo + inside[-1]]) if inside.size else s_from
 
     def update(
         self,
@@ -343,10 +355,13 @@ class SStarEstimator:
             # the pose: (d, theta) cannot see the lateral offset a lagging, slipping skid-steer
             # builds up along a curve, and would call a base "ahead" that the arm cannot reach from.
             fb = [float(base_pose[0]), float(base_pose[1]), float(base_pose[2])]
-            s_b, cost_b = self._search(_BASE_POSE_COLS, fb, self._w_base_pose, self._s_b, quat=False)
+            cols_b, weights_b = _BASE_POSE_COLS, self._w_base_pose
         else:
             fb = [float(base_measured[1]), float(base_measured[0])]
-            s_b, cost_b = self._search(_BASE_COLS, fb, self._w_base, self._s_b, quat=False)
+            cols_b, weights_b = _BASE_COLS, self._w_base
+        self._m_b, s_b, cost_b = self._search(cols_b, fb, weights_b, self._m_b, False, cfg.base_tolerance_m)
+        if cfg.base_tolerance_m > 0.0:
+            s_b = max(s_b, self._farthest_within(cols_b, fb, weights_b, max(s_b, self._s_b), cfg.base_tolerance_m))
         # arm / EE
         if cfg.method == "compensated":
             fe = np.asarray(position, dtype=float).tolist() + quat_from_matrix(rotation).tolist()
@@ -362,12 +377,14 @@ class SStarEstimator:
             p_a = np.array([base_pose[0], base_pose[1], 0.0]) + rot_base @ p_mount
             fe = (rot_a.T @ (np.asarray(position) - p_a)).tolist() + quat_from_matrix(rot_a.T @ rotation).tolist()
             cols = _EE_A_COLS
-        s_a, cost_a = self._search(cols, fe, self._w_ee, self._s_a, quat=True)
-        s_b = min(s_b, s_end)
-        s_a = min(s_a, s_end)
+        self._m_a, s_a, cost_a = self._search(cols, fe, self._w_ee, self._m_a, True, cfg.ee_tolerance_m)
+        # Each subsystem's progress is monotone (trap 4): the farthest s it has been consistent with.
+        # A base standing still over a stretch of its plan that moves it by less than the
+        # tolerance stays at the stretch's far end when a millimetre of slip narrows the stretch.
+        s_b = min(max(self._s_b, s_b), s_end)
+        s_a = min(max(self._s_a, s_a), s_end)
         self._s_b, self._s_a = s_b, s_a
-        raw = min(s_b, s_a)
-        s_star = min(max(self._s_star, raw), s_end)  # monotone ratchet (trap 4), never past the end
+        s_star = min(max(self._s_star, min(s_b, s_a)), s_end)  # monotone as they are, never past the end
         self._s_star = s_star
         # stall detection
         self._calls += 1

@@ -8,8 +8,10 @@ integrated nonholonomically. Measurements are odometry-like: ``odometry="true"``
 base pose and velocity (gyro-aided odometry, which sees the turning error); ``"wheel"`` integrates
 the wheel speeds with the controller's slip factor (the turning error stays invisible).
 
-:func:`simulate` closes the loop in process: operator twists -> :class:`PlanGenerator` ->
-:class:`SStarEstimator` -> controller -> plant, at one fixed rate, and returns a :class:`Trace`.
+:func:`simulate` closes the loop in process through the nodes' own cycles: operator twists ->
+:class:`~mm_coordination.planning.PlanningCycle` -> :class:`~mm_coordination.estimation.EstimationCycle`
+-> :class:`~mm_coordination.cycle.ControlCycle` (law and guards) -> plant, at one fixed rate, and
+returns a :class:`Trace`.
 """
 
 from __future__ import annotations
@@ -20,11 +22,14 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from mm_coordination.control import Command, ControllerConfig, Measurement, make_controller
+from mm_coordination.control import Command, ControllerConfig, Measurement
+from mm_coordination.cycle import ControlCycle, ControlCycleConfig
+from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import distance_to_polyline
-from mm_coordination.perceptive import EstimatorConfig, SStarEstimator
-from mm_coordination.plan import SL_P_EE_W, Plan, PlanConfig, PlanGenerator, integrate_base_pose
+from mm_coordination.perceptive import EstimatorConfig
+from mm_coordination.plan import SL_P_EE_W, Plan, PlanConfig, integrate_base_pose, plan_id
+from mm_coordination.planning import PlanningConfig, PlanningCycle
 
 __all__ = [
     "Event",
@@ -247,13 +252,16 @@ def simulate(
     model = model if model is not None else WholeBodyModel()
     dt = scenario.dt_s
     plant = KinematicPlant(model, scenario.plant)
-    generator = PlanGenerator(model, plan_config, plant.base_pose, plant.q_arm)
-    plan = generator.plan
+    planning = PlanningCycle(model, PlanningConfig(plan=plan_config or PlanConfig(), twist_timeout_s=10.0 * dt,
+                                                   limit_backlog=method != "traditional"))
+    planning.tick(0.0, plant.base_pose, plant.q_arm)  # the plan begins at the robot
+    assert planning.plan is not None
+    plan = planning.plan
     if estimator_config is None:
         estimator_config = EstimatorConfig(method="paper" if method == "perceptive_paper" else "compensated")
-    mount = (model.pose_arm_base_in_base.rotation.copy(), model.pose_arm_base_in_base.translation.copy())
-    estimator = SStarEstimator(plan, estimator_config, mount)
-    controller = make_controller(method, model, controller_config)
+    estimation = EstimationCycle(model, estimator_config)
+    control = ControlCycle(model, ControlCycleConfig(method=method, controller=controller_config or ControllerConfig(),
+                                                     period_s=dt))
     steps = int(round(scenario.duration_s / dt))
     rec: dict[str, list] = {k: [] for k in ("t", "p", "yaw", "pd", "pt", "ss", "sb", "sa", "sr", "v", "qd", "bl", "rf")}
     commands: list[Command] = []
@@ -261,25 +269,20 @@ def simulate(
     zero = np.zeros(6)
     for k in range(steps):
         t = k * dt
-        twist = scenario.twist(t) if t < scenario.release_s else zero
-        result = generator.push(twist, dt)
         t_now = t + dt
+        twist = scenario.twist(t) if t < scenario.release_s else zero
+        planning.on_twist(twist, "odom", t_now)
+        result = planning.tick(t_now, plant.base_pose, plant.q_arm).result
+        assert result is not None
         plant.base_blocked = any(e.kind == "block_base" and e.t_start <= t < e.t_end for e in scenario.events)
         plant.arm_blocked = any(e.kind == "block_arm" and e.t_start <= t < e.t_end for e in scenario.events)
         meas = plant.measure()
         meas = meas._replace(t=t_now)
-        pose = model.ee_pose_in_world(meas.base_pose, meas.q_arm)
-        est = estimator.update(
-            (meas.d, meas.base_pose[2]),
-            None,
-            meas.q_arm,
-            t_now,
-            position_ee_in_world=pose.translation.copy(),
-            rotation_ee_in_world=pose.rotation.copy(),
-            base_pose=meas.base_pose,
-        )
-        generator.set_progress(plan.s_end if method == "traditional" else est.s_star)
-        cmd = controller.step(plan, meas, est, t_now, dt)
+        est = estimation.step(plan, meas, t_now)
+        planning.set_progress(est.s_star, plan_id(plan))
+        out = control.step(plan, est, plan_id(plan), meas, t_now)
+        assert out is not None
+        cmd = out.command
         plant.step(cmd.u_wheels, cmd.qdot_arm, dt)
         true_pose = model.ee_pose_in_world(plant.base_pose, plant.q_arm)
         rec["t"].append(plant.t)

@@ -50,8 +50,6 @@ PARAMS = [
     ParamSpec("state_timeout_s", 0.2, "older measurements stop the estimate [s]", 0.01, 5.0),
     ParamSpec("window_ahead_s", 0.15, "search window ahead of the previous s [m]", 0.001, 10.0,
               read_only=True),
-    ParamSpec("window_back_s", 0.05, "search window behind the previous s [m]", 0.001, 10.0,
-              read_only=True),
     ParamSpec("resume_wait_s", 1.0, "joining a plan under way, wait this long for the controller's last "
               "s* before recomputing s* from the measured EE alone [s]", 0.0, 10.0, read_only=True),
 ]
@@ -89,7 +87,6 @@ class PerceptiveReferenceNode(Node):
             method=METHOD_TO_ESTIMATOR[self.p["method"]],
             characteristic_length_m=self.p["characteristic_length_m"],
             window_ahead_s=self.p["window_ahead_s"],
-            window_back_s=self.p["window_back_s"],
         ))
         self.last_reason = "no_plan"
 
