@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -150,3 +152,63 @@ def test_profile_from_a_recorded_bag(tmp_path) -> None:
         empty.add_connection("/other", "sensor_msgs/msg/Joy", [])
         empty.close()
         load_profile_file(tmp_path / "other")
+
+
+def test_segments_hold_levels_with_smooth_blends_and_end_at_rest() -> None:
+    profile = make_profile("segments", segments=[[2.0, 0.5, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, 0, 0],
+                                                 [2.0, -0.5, 0, 0.2, 0, 0, 0.3]],
+                           ramp=0.3, start_delay=1.0, tail=1.0)
+    assert profile.duration == pytest.approx(1.0 + 5.0 + 0.3 + 1.0)
+    assert profile.sample(0.9).axes == (0.0,) * 6
+    assert profile.sample(2.0).axes == (0.5, 0.0, 0.0, 0.0, 0.0, 0.0)  # held
+    assert 0.0 < profile.sample(1.15).axes[0] < 0.5  # blending up from rest
+    assert profile.sample(3.5).axes == (0.0,) * 6  # a pause
+    assert profile.sample(5.0).axes == (-0.5, 0.0, 0.2, 0.0, 0.0, 0.3)  # the reversal, with z and yaw
+    assert profile.sample(6.3).axes == (0.0,) * 6 and profile.sample(7.0).axes == (0.0,) * 6  # back at rest
+    axes = _axes(profile, rate_hz=100.0)
+    assert np.abs(np.diff(axes, axis=0)).max() < 0.06  # smooth: no level jumps at 100 Hz
+
+
+def test_arc_turns_its_direction_at_the_turn_rate() -> None:
+    profile = make_profile("arc", level=0.6, heading=0.5, turn_rate=0.4, yaw=0.3, start_delay=1.0,
+                           duration=10.0, ramp=0.5, tail=1.0)
+    assert profile.duration == pytest.approx(12.0)
+    for tau in (1.0, 4.0, 9.0):
+        axes = profile.sample(1.0 + tau).axes
+        assert math.atan2(axes[1], axes[0]) == pytest.approx(math.remainder(0.5 + 0.4 * tau, 2 * math.pi), abs=1e-9)
+        assert math.hypot(axes[0], axes[1]) == pytest.approx(0.6) and axes[2] == 0.0
+        assert axes[5] == pytest.approx(0.3)
+    assert profile.sample(0.5).axes == (0.0,) * 6 and profile.sample(11.5).axes == (0.0,) * 6
+    assert np.abs(_axes(profile)).max() <= AXIS_RANGE
+
+
+@pytest.mark.parametrize(("params", "match"), [
+    ({"segments": [[1.0, 0.8, 0, 0, 0, 0, 0]]}, "outside"),
+    ({"segments": [[1.0, 0.5, 0, 0]]}, "1 \\+ 6 numbers"),
+    ({"segments": [[0.0, 0.5, 0, 0, 0, 0, 0]]}, "must be > 0"),
+    ({"segments": []}, "at least one"),
+    ({"ramp": -1.0}, "ramp_s"),
+])
+def test_bad_segments_are_rejected(params: dict, match: str) -> None:
+    with pytest.raises(JoyProfileError, match=match):
+        make_profile("segments", **params)
+
+
+def test_bad_arcs_are_rejected() -> None:
+    with pytest.raises(JoyProfileError, match="level"):
+        make_profile("arc", level=0.9)
+    with pytest.raises(JoyProfileError, match="yaw"):
+        make_profile("arc", yaw=-0.8)
+    with pytest.raises(JoyProfileError, match="half"):
+        make_profile("arc", duration=1.0, ramp=0.6)
+
+
+def test_segments_and_arc_run_through_a_scenario(tmp_path) -> None:
+    from mm_bringup.scenario import Scenario
+
+    for profile, params in (("segments", {"segments": [[2.0, 0.0, 0.4, 0.0, 0.0, 0.0, 0.0]]}),
+                            ("arc", {"level": 0.5, "duration": 3.0})):
+        scenario = Scenario.from_mapping({"scenario": {"name": f"t_{profile}", "duration_s": 5.0,
+                                                       "teleop": {"profile": profile, "params": params}}})
+        stream = list(scenario.joy_stream())
+        assert len(stream) == 251 and max(max(abs(a) for a in axes) for _t, axes, _b in stream) > 0.3

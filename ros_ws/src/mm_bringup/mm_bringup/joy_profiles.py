@@ -13,6 +13,12 @@ Named profiles (:func:`make_profile`):
 - ``seeded_human``: seeded human-like motion: smooth segments (0.4-3 s) with large changes of
   speed and direction, pauses, mostly one or two dominant axes with small cross-talk on the
   others; the same seed gives the same stream.
+- ``segments``: a list of held axis levels ``[duration, ax0, ..., ax5]`` with smooth blends of
+  ``ramp`` s between them (and to rest after the last): lines in any direction (z included), pure
+  yaw, stop-and-go (segments of zeros) and reversals (a segment with the opposite levels).
+- ``arc``: the linear deflection of constant ``level`` turning in the x-y plane at
+  ``turn_rate`` rad/s from ``heading``, with the yaw axis held at ``yaw``: arcs, and circles when
+  ``turn_rate * duration >= 2 pi``; world-aligned, so it needs no tool-frame teleop.
 
 Files (:func:`load_profile_file`): CSV (header ``t,ax0,...,ax5,b0,b1``), YAML (a named profile
 ``{profile: NAME, ...parameters}`` or ``{samples: [{t, axes, buttons}, ...]}``) or a rosbag2
@@ -36,6 +42,7 @@ import yaml
 
 __all__ = [
     "AXIS_RANGE",
+    "Arc",
     "N_AXES",
     "N_BUTTONS",
     "HoldStill",
@@ -44,6 +51,7 @@ __all__ = [
     "JoySample",
     "SampledProfile",
     "SeededHuman",
+    "Segments",
     "StraightLine",
     "load_profile_file",
     "make_profile",
@@ -306,6 +314,145 @@ class SeededHuman(JoyProfile):
 
 
 @dataclass(frozen=True)
+class Segments(JoyProfile):
+    """Held axis levels, blended smoothly: the general scripted operator.
+
+    Segment ``i`` holds ``levels_i`` for ``duration_i`` s, reached from the previous segment's
+    levels (zeros before the first) by a smoothstep blend of ``ramp_s`` (at most the segment's
+    duration); after the last segment the levels blend back to zeros over ``ramp_s`` and the
+    puck stays still for ``tail_s``. A segment of zeros is a pause; a segment with the opposite
+    levels of the previous one is a reversal.
+
+    Attributes:
+        segments: ``((duration_s, a0, ..., a5), ...)``: seconds, then six axis levels, each
+            ``|level| <= AXIS_RANGE`` (spacenav order: lin x, y, z, ang x, y, z).
+        ramp_s: Blend time between levels [s].
+        start_delay_s: Zeros before the first segment [s].
+        tail_s: Zeros after the final blend to rest [s].
+    """
+
+    segments: tuple[tuple[float, ...], ...] = ((5.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0),)
+    ramp_s: float = 0.3
+    start_delay_s: float = 1.0
+    tail_s: float = 1.0
+    _starts: tuple[float, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rows = []
+        for i, row in enumerate(self.segments):
+            try:
+                values = tuple(float(v) for v in row)
+            except (TypeError, ValueError) as error:
+                raise JoyProfileError(f"segments: segment {i} must be [duration, 6 axis levels]: {error}") from error
+            if len(values) != 1 + N_AXES:
+                raise JoyProfileError(f"segments: segment {i} needs 1 + {N_AXES} numbers "
+                                      f"[duration, ax0..ax5], got {len(values)}")
+            if not (math.isfinite(values[0]) and values[0] > 0.0):
+                raise JoyProfileError(f"segments: segment {i} duration {values[0]} must be > 0 s")
+            for level in values[1:]:
+                if not (math.isfinite(level) and abs(level) <= AXIS_RANGE):
+                    raise JoyProfileError(f"segments: segment {i} level {level} outside ±{AXIS_RANGE}")
+            rows.append(values)
+        if not rows:
+            raise JoyProfileError("segments: need at least one segment")
+        object.__setattr__(self, "segments", tuple(rows))
+        for name in ("ramp_s", "start_delay_s", "tail_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise JoyProfileError(f"segments: {name} {value} must be >= 0 s")
+        starts, t = [], self.start_delay_s
+        for row in rows:
+            starts.append(t)
+            t += row[0]
+        object.__setattr__(self, "_starts", tuple(starts))
+
+    @property
+    def motion_end_s(self) -> float:
+        """End of the last segment [s]; the blend to rest follows."""
+        return self._starts[-1] + self.segments[-1][0]
+
+    @property
+    def duration(self) -> float:
+        return self.motion_end_s + self.ramp_s + self.tail_s
+
+    def _blend(self, previous: tuple[float, ...], target: tuple[float, ...], tau: float, ramp: float) -> JoySample:
+        w = _smoothstep(tau / ramp) if ramp > 0.0 else 1.0
+        return JoySample(tuple(a + w * (b - a) for a, b in zip(previous, target)))
+
+    def _sample(self, t: float) -> JoySample:
+        if t < self._starts[0]:
+            return ZERO
+        zeros = (0.0,) * N_AXES
+        if t >= self.motion_end_s:
+            return self._blend(self.segments[-1][1:], zeros, t - self.motion_end_s, self.ramp_s)
+        i = bisect.bisect_right(self._starts, t) - 1
+        previous = self.segments[i - 1][1:] if i > 0 else zeros
+        ramp = min(self.ramp_s, self.segments[i][0])
+        return self._blend(previous, self.segments[i][1:], t - self._starts[i], ramp)
+
+
+@dataclass(frozen=True)
+class Arc(JoyProfile):
+    """A turning linear deflection: the EE draws an arc (a circle when it turns far enough).
+
+    The linear axes read ``level * (cos phi, sin phi, 0)`` with ``phi = heading + turn_rate * tau``
+    (tau: time since the motion began) and the yaw axis reads ``yaw``, all scaled by smooth ramps
+    of ``ramp_s`` at both ends. World-aligned (the teleop's ``odom`` frame): the teleop's per-axis
+    deadband flattens the circle slightly where a component crosses zero.
+
+    Attributes:
+        level: Linear deflection magnitude, ``0 < level <= AXIS_RANGE``.
+        heading_rad: Initial direction of motion in the x-y plane [rad].
+        turn_rate_radps: Rate at which the direction turns [rad/s] (sign: sense of rotation).
+        yaw: Yaw axis level held during the motion, ``|yaw| <= AXIS_RANGE``.
+        start_delay_s: Zeros before the motion [s].
+        move_s: Motion time, ramps included [s].
+        ramp_s: Smooth rise and fall time at each end [s], <= move_s / 2.
+        tail_s: Zeros after the motion [s].
+    """
+
+    level: float = 0.6
+    heading_rad: float = 0.0
+    turn_rate_radps: float = 0.4
+    yaw: float = 0.0
+    start_delay_s: float = 1.0
+    move_s: float = 10.0
+    ramp_s: float = 0.5
+    tail_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.level) and 0.0 < self.level <= AXIS_RANGE):
+            raise JoyProfileError(f"arc: level {self.level} outside (0, {AXIS_RANGE}]")
+        if not (math.isfinite(self.yaw) and abs(self.yaw) <= AXIS_RANGE):
+            raise JoyProfileError(f"arc: yaw {self.yaw} outside ±{AXIS_RANGE}")
+        for name in ("heading_rad", "turn_rate_radps"):
+            if not math.isfinite(getattr(self, name)):
+                raise JoyProfileError(f"arc: {name} must be finite")
+        for name in ("start_delay_s", "move_s", "ramp_s", "tail_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise JoyProfileError(f"arc: {name} {value} must be >= 0 s")
+        if 2.0 * self.ramp_s > self.move_s:
+            raise JoyProfileError(f"arc: ramp_s {self.ramp_s} s exceeds half of move_s {self.move_s} s")
+
+    @property
+    def duration(self) -> float:
+        return self.start_delay_s + self.move_s + self.tail_s
+
+    def _sample(self, t: float) -> JoySample:
+        tau = t - self.start_delay_s
+        if tau < 0.0 or tau > self.move_s:
+            return ZERO
+        if self.ramp_s > 0.0:
+            gain = _smoothstep(tau / self.ramp_s) * _smoothstep((self.move_s - tau) / self.ramp_s)
+        else:
+            gain = 1.0
+        phi = self.heading_rad + self.turn_rate_radps * tau
+        linear = gain * self.level
+        return JoySample((linear * math.cos(phi), linear * math.sin(phi), 0.0, 0.0, 0.0, gain * self.yaw))
+
+
+@dataclass(frozen=True)
 class SampledProfile(JoyProfile):
     """Recorded or tabulated samples, held until the next (zero-order hold).
 
@@ -349,6 +496,10 @@ _NAMED: dict[str, tuple[type[JoyProfile], dict[str, str]]] = {
                                    "segment_min": "segment_min_s", "segment_max": "segment_max_s",
                                    "pause_probability": "pause_probability", "axes": "axes",
                                    "crosstalk": "crosstalk", "tremor": "tremor"}),
+    "segments": (Segments, {"segments": "segments", "ramp": "ramp_s", "start_delay": "start_delay_s",
+                            "tail": "tail_s"}),
+    "arc": (Arc, {"level": "level", "heading": "heading_rad", "turn_rate": "turn_rate_radps", "yaw": "yaw",
+                  "start_delay": "start_delay_s", "duration": "move_s", "ramp": "ramp_s", "tail": "tail_s"}),
 }
 
 
@@ -357,7 +508,9 @@ def make_profile(name: str, **params: Any) -> JoyProfile:
 
     ``straight_line(axis, level, start_delay, duration, ramp, tail)``, ``hold_still(duration)``,
     ``seeded_human(seed, duration, max_level, segment_min, segment_max, pause_probability, axes,
-    crosstalk, tremor)``.
+    crosstalk, tremor)``, ``segments(segments, ramp, start_delay, tail)`` (segments: a list of
+    ``[duration, ax0, ..., ax5]``), ``arc(level, heading, turn_rate, yaw, start_delay, duration,
+    ramp, tail)`` (heading [rad], turn_rate [rad/s]).
 
     Raises:
         JoyProfileError: unknown name or parameter, or an invalid value.
