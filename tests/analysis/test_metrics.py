@@ -181,3 +181,42 @@ def test_tracking_follows_its_branch_through_a_self_intersection() -> None:
     jumped = project_onto_path(ee[10:11], path, s)
     assert jumped.distance_m[0] == pytest.approx(0.0, abs=1e-12)
     assert jumped.s[0] == pytest.approx(s[-1] - 0.999, abs=1e-9)  # on the second pass
+
+
+def _rotation_in_place_log(ee_yaw: np.ndarray, t: np.ndarray) -> RunLog:
+    """A plan that only turns the EE by 1 rad about z at a fixed point (s = 0.3 m per rad)."""
+    ref_yaw = np.linspace(0.0, 1.0, 51)
+    ref_s = 0.3 * ref_yaw
+    point = np.tile([[0.5, 0.2, 0.8]], (51, 1))
+    ee = np.tile([[0.5, 0.2, 0.8]], (t.size, 1))
+    return RunLog(t=t, ee_pose_measured=poses(ee, ee_yaw), base_pose=np.zeros((t.size, 3)),
+                  q_arm=np.zeros((t.size, 7)), ref_s=ref_s, ref_t=np.linspace(0.0, 4.0, 51),
+                  ref_pose=poses(point, ref_yaw))
+
+
+def test_a_robot_that_does_not_turn_makes_no_progress_along_a_rotation_in_place() -> None:
+    t = np.arange(0.0, 6.0 + 1e-9, 0.01)
+    stalled = compute_metrics(_rotation_in_place_log(np.zeros(t.size), t))
+    assert stalled["final_path_progress"] == pytest.approx(0.0, abs=1e-9)
+    assert stalled["completion_time_s"] is None
+    turning = compute_metrics(_rotation_in_place_log(np.minimum(t / 4.0, 1.0), t))
+    assert turning["final_path_progress"] == pytest.approx(1.0)
+    # yaw within 0.033 rad of the end first at t = 4 (1 - 0.033) = 3.868 s
+    assert turning["completion_time_s"] == pytest.approx(3.87, abs=0.011)
+
+
+def test_tracking_stays_on_the_outward_leg_of_a_reversal() -> None:
+    # Out along +x to 0.3 m and back along the same line; the EE stalls 0.1 m out.
+    x = np.concatenate([np.linspace(0.0, 0.3, 31), np.linspace(0.29, 0.0, 30)])
+    path = np.column_stack([x, np.zeros_like(x), np.full_like(x, 0.5)])
+    s = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(x)))])
+    t = np.arange(0.0, 8.0 + 1e-9, 0.01)
+    ee_x = np.minimum(0.05 * t, 0.1)
+    ee = np.column_stack([ee_x, np.full(t.size, 0.0005), np.full(t.size, 0.5)])
+    log = RunLog(t=t, ee_pose_measured=poses(ee, 0.0), base_pose=np.zeros((t.size, 3)), q_arm=np.zeros((t.size, 7)),
+                 ref_s=s, ref_t=s / 0.1, ref_pose=poses(path, 0.0))
+    metrics = compute_metrics(log)
+    assert metrics["final_path_progress"] == pytest.approx(0.1 / 0.6, abs=1e-6)  # not 0.5 / 0.6 (the way back)
+    assert metrics["completion_time_s"] is None
+    tracked = track_along_path(ee, path, s)
+    np.testing.assert_allclose(tracked.s, ee_x, atol=1e-9)

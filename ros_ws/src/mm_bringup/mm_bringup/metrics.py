@@ -23,6 +23,7 @@ from mm_bringup.runlog import RunLog
 __all__ = [
     "COMPLETION_PROGRESS_SLACK_M",
     "COMPLETION_RADIUS_M",
+    "COMPLETION_YAW_RAD",
     "ErrorSeries",
     "MOVE_ANGULAR_RADPS",
     "MOVE_JOINT_RADPS",
@@ -34,6 +35,8 @@ __all__ = [
     "REST_LINEAR_MPS",
     "TRACK_BACK_M",
     "TRACK_FORWARD_M",
+    "TRACK_TIE_M",
+    "TRACK_YAW_LENGTH_M",
     "compute_metrics",
     "error_series",
     "motion_speeds",
@@ -65,6 +68,14 @@ MOVE_JOINT_RADPS = 0.05
 TRACK_BACK_M = 0.05
 #: Progress tracking window ahead of the previous estimate [m of s].
 TRACK_FORWARD_M = 0.5
+#: Runs of path within this of the nearest distance compete for the tracked progress [m].
+TRACK_TIE_M = 0.005
+#: The length one radian of yaw counts for in progress tracking [m] (the plan's default
+#: characteristic length): progress is tracked in (x, y, z, L yaw), so a plan that rotates in place
+#: is progressed through by rotating, not by standing at its position.
+TRACK_YAW_LENGTH_M = 0.3
+#: Completion also needs the EE's yaw this close to the yaw at the path's end [rad] (1 cm at L).
+COMPLETION_YAW_RAD = 0.033
 
 _TIE_M = 1e-9  # distances within this of the minimum are ties; the largest s wins [m]
 
@@ -201,15 +212,37 @@ def _project_brute_force(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return dist.min(axis=1)
 
 
+def _continuous_pick(dist: np.ndarray, seg_s: np.ndarray, s_prev: float) -> int:
+    """The tracked segment: among the runs of consecutive segments within ``TRACK_TIE_M`` of the
+    nearest distance, the one whose nearest point (ties: the last) is nearest in s to ``s_prev``
+    (ties: the larger s). A path that comes back along itself offers two such runs; the tracker
+    stays on the one it is on."""
+    near = np.flatnonzero(dist <= dist.min() + TRACK_TIE_M)
+    best, best_gap = -1, math.inf
+    for piece in np.split(near, np.flatnonzero(np.diff(near) > 1) + 1):
+        d_piece = dist[piece]
+        pick = int(piece[np.flatnonzero(d_piece <= d_piece.min() + _TIE_M)[-1]])
+        gap = abs(float(seg_s[pick]) - s_prev)
+        if gap <= best_gap + 1e-12:
+            best, best_gap = pick, gap
+    return best
+
+
 def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
-                     back_m: float = TRACK_BACK_M, forward_m: float = TRACK_FORWARD_M) -> PathProjection:
+                     back_m: float = TRACK_BACK_M, forward_m: float = TRACK_FORWARD_M,
+                     yaw: np.ndarray | None = None, path_yaw: np.ndarray | None = None,
+                     yaw_length_m: float = TRACK_YAW_LENGTH_M) -> PathProjection:
     """Progress along the path, searched in a window around the previous estimate.
 
     The first valid point is projected onto the first ``forward_m`` of the path (a run starts at
     the start of its path); each later one onto the segments whose s-range
     meets ``[s_prev - back_m, s_prev + forward_m]``, so a self-intersecting path does not make the
-    estimate jump to another branch. The cost per point does not grow with the path length
-    (besides a binary search).
+    estimate jump to another branch; where the window holds several runs of segments about as near
+    (within ``TRACK_TIE_M``: a reversal's return leg over its outward leg, a loop's end over its
+    start) the run nearest in s to the previous estimate wins. The cost per point does not grow
+    with the path length (besides a binary search). With ``yaw`` and ``path_yaw`` the projection is in
+    ``(x, y, z, yaw_length_m * yaw)``: a stretch of the path that rotates in place is progressed
+    through by rotating (each point's yaw is unwrapped against each segment's start).
 
     Args:
         points: (N, 3) positions [m]; NaN rows keep the previous estimate.
@@ -217,15 +250,26 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
         path_s: (M,) path parameter at the vertices [m], non-decreasing.
         back_m: Window behind the previous estimate [m of s].
         forward_m: Window ahead of the previous estimate [m of s].
+        yaw: (N,) yaw of the points [rad] (optional, with ``path_yaw``).
+        path_yaw: (M,) yaw at the vertices [rad], unwrapped.
+        yaw_length_m: The length one radian of yaw counts for [m].
 
     Returns:
-        The windowed projection (NaN before the first valid point).
+        The windowed projection (NaN before the first valid point); ``distance_m`` is the
+        position distance to the tracked point.
     """
     points = np.asarray(points, dtype=float)
     path = np.asarray(path, dtype=float)
     path_s = np.asarray(path_s, dtype=float)
+    use_yaw = yaw is not None and path_yaw is not None
+    if use_yaw:
+        yaw = np.asarray(yaw, dtype=float)
+        path_yaw = np.asarray(path_yaw, dtype=float)
+        yaw_start, yaw_delta = path_yaw[:-1], np.diff(path_yaw)
     n = points.shape[0]
     start, delta, length2 = _segments(path)
+    if use_yaw:
+        length2 = length2 + (yaw_length_m * yaw_delta) ** 2
     m = start.shape[0]
     distance = np.full(n, np.nan)
     segment = np.full(n, -1, dtype=int)
@@ -234,7 +278,7 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
     s_prev: float | None = None
     for k in range(n):
         p = points[k]
-        if not np.all(np.isfinite(p)):
+        if not np.all(np.isfinite(p)) or (use_yaw and not math.isfinite(float(yaw[k]))):
             if s_prev is not None:
                 s[k] = s_prev
             continue
@@ -246,12 +290,29 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
             hi = int(np.searchsorted(path_s, s_prev + forward_m, side="right"))
             lo = min(max(lo, 0), m - 1)
             hi = min(max(hi, lo + 1), m)
-        dist, u, _ = _nearest_on_segments(p[None, :], start[lo:hi], delta[lo:hi], length2[lo:hi])
-        best = int(_pick_largest_tie(dist)[0])
+        if use_yaw:
+            # 4-D segments (x, y, z, L yaw); the point's yaw unwrapped against each segment start
+            w = np.empty((hi - lo, 4))
+            w[:, :3] = p - start[lo:hi]
+            w[:, 3] = yaw_length_m * _wrap(yaw[k] - yaw_start[lo:hi])
+            d4 = np.empty((hi - lo, 4))
+            d4[:, :3] = delta[lo:hi]
+            d4[:, 3] = yaw_length_m * yaw_delta[lo:hi]
+        else:
+            w = p - start[lo:hi]
+            d4 = delta[lo:hi]
+        l2 = length2[lo:hi]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(l2 > 0.0, np.einsum("ij,ij->i", w, d4) / np.where(l2 > 0.0, l2, 1.0), 0.0)
+        u = np.clip(u, 0.0, 1.0)
+        diff = w - u[:, None] * d4
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        seg_s = path_s[lo:hi] + u * (path_s[lo + 1:hi + 1] - path_s[lo:hi])
+        best = _continuous_pick(dist, seg_s, path_s[0] if s_prev is None else s_prev)
         i = lo + best
-        distance[k] = dist[0, best]
+        fraction[k] = u[best]
+        distance[k] = float(np.linalg.norm(diff[best, :3]))
         segment[k] = i
-        fraction[k] = u[0, best]
         s[k] = path_s[i] + fraction[k] * (path_s[i + 1] - path_s[i])
         s_prev = float(s[k])
     return PathProjection(distance, segment, fraction, s)
@@ -266,8 +327,9 @@ class ErrorSeries:
         time_m: Distance of the measured EE position to the reference at the same time [m].
         yaw_contour_rad: EE yaw minus the yaw at the nearest path point, wrapped [rad].
         yaw_time_rad: EE yaw minus the reference yaw at the same time, wrapped [rad].
-        progress_s: Windowed progress along the path [m of s].
+        progress_s: Windowed progress along the path, in position and yaw [m of s].
         distance_to_end_m: Distance of the EE position to the path's end point [m].
+        yaw_to_end_rad: EE yaw minus the yaw at the path's end, wrapped [rad].
     """
 
     contour_m: np.ndarray
@@ -276,6 +338,7 @@ class ErrorSeries:
     yaw_time_rad: np.ndarray
     progress_s: np.ndarray
     distance_to_end_m: np.ndarray
+    yaw_to_end_rad: np.ndarray
 
 
 def _reference_yaw(log: RunLog) -> np.ndarray:
@@ -305,9 +368,10 @@ def error_series(log: RunLog) -> ErrorSeries:
     time_error = np.linalg.norm(ee - ref_at_t, axis=1)
     yaw_time = _wrap(ee_yaw - np.interp(log.t, log.ref_t, ref_yaw))
 
-    tracked = track_along_path(ee, ref, log.ref_s)
+    tracked = track_along_path(ee, ref, log.ref_s, yaw=ee_yaw, path_yaw=ref_yaw)
     to_end = np.linalg.norm(ee - ref[-1], axis=1)
-    return ErrorSeries(projection.distance_m, time_error, yaw_contour, yaw_time, tracked.s, to_end)
+    yaw_to_end = _wrap(ee_yaw - ref_yaw[-1])
+    return ErrorSeries(projection.distance_m, time_error, yaw_contour, yaw_time, tracked.s, to_end, yaw_to_end)
 
 
 def motion_speeds(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -405,7 +469,8 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         progress = float(np.clip((finite_progress[-1] - s0) / length, 0.0, 1.0))
     else:
         progress = None
-    done = (errors.distance_to_end_m <= COMPLETION_RADIUS_M) & (errors.progress_s >= s_end - COMPLETION_PROGRESS_SLACK_M)
+    done = ((errors.distance_to_end_m <= COMPLETION_RADIUS_M) & (np.abs(errors.yaw_to_end_rad) <= COMPLETION_YAW_RAD)
+            & (errors.progress_s >= s_end - COMPLETION_PROGRESS_SLACK_M))
     hits = np.flatnonzero(done)
     completion = float(t[hits[0]] - t[0]) if hits.size else None
 
