@@ -183,6 +183,14 @@ def write_bag(path: Path, *, skip: tuple[str, ...] = (), odom_topic: str = "/gro
                                                                    values=values)
                 write("/sim/status", "diagnostic_msgs/msg/DiagnosticArray", now,
                       M["diagnostic_msgs/msg/DiagnosticArray"](header=_header(now, ""), status=[status]))
+            if k % 20 == 0:  # the controller's status at 5 Hz: s_ref to 0.1 mm; WARN (safe state) at 4.0 s
+                values = [M["diagnostic_msgs/msg/KeyValue"](key="s_ref", value=f"{travelled(tk):.4f}"),
+                          M["diagnostic_msgs/msg/KeyValue"](key="plan_t0", value=repr(float(T0)))]
+                status = M["diagnostic_msgs/msg/DiagnosticStatus"](level=1 if k == 400 else 0,
+                                                                   name="mm/coordination_controller", message="",
+                                                                   hardware_id="mm", values=values)
+                write("/mm/status", "diagnostic_msgs/msg/DiagnosticArray", now,
+                      M["diagnostic_msgs/msg/DiagnosticArray"](header=_header(now, ""), status=[status]))
             pose = ee[min(k // 2, len(ee) - 1)]
             desired = M["geometry_msgs/msg/PoseStamped"](header=_header(now), pose=M["geometry_msgs/msg/Pose"](
                 position=M["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=float(tk)), orientation=_quat(np.eye(3))))

@@ -39,6 +39,15 @@ def test_bag_rebuilds_the_known_motion(bag) -> None:
         (pytest.approx(ab.T0 + 2.0), pytest.approx(ab.T0 + 3.0), "base")]
 
 
+def test_controller_s_ref_is_held_from_its_status_and_nan_on_its_safe_state(bag) -> None:
+    log = read_bag(bag)
+    tau = log.t - ab.T0
+    held = np.round(ab.travelled(np.floor(tau / 0.2 + 1e-9) * 0.2), 4)  # 5 Hz, printed to 0.1 mm
+    safe = (tau >= 4.0 - 1e-9) & (tau < 4.2 - 1e-9)
+    np.testing.assert_allclose(log.s_ref[~safe], held[~safe], atol=1e-12)
+    assert np.all(np.isnan(log.s_ref[safe]))
+
+
 def test_bag_metrics_match_the_construction(bag) -> None:
     metrics = compute_metrics(read_bag(bag))
     assert metrics["rms_contour_error_m"] == pytest.approx(ab.OFFSET_M, abs=1e-9)

@@ -16,6 +16,7 @@ topic                         type                         use
 ``/mm/perceptive_reference``  std_msgs/Float64MultiArray   s*, s_b, s_a (labelled fields)
 ``/mm/ee_pose_desired``       geometry_msgs/PoseStamped    the controller's target
 ``/sim/status``               diagnostic_msgs/DiagnosticArray  ``base_blocked``/``arm_blocked``
+``/mm/status``                diagnostic_msgs/DiagnosticArray  the controller's ``s_ref`` (5 Hz)
 ============================  ===========================  =====================================
 
 Time base: the header stamps of ``/joint_states`` (sim time on the stand-in). Unstamped topics
@@ -31,7 +32,9 @@ The measured EE pose is the description's FK of (base pose, arm joints).
 Several plans (each operator stop, and each restart of motion_plan, begins a new one at the
 robot): the reference is their path joined, s continued from one to the next, each plan but the
 last cut just past the largest s* measured on it (the robot never drove the dropped rest); s*,
-s_b and s_a are put on the joined path through the ``plan_t0`` of each estimate.
+s_b and s_a are put on the joined path through the ``plan_t0`` of each estimate, and ``s_ref``
+(the controller status's, held; NaN while the status is WARN, the zero safe state) through the
+status's ``plan_t0``.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ __all__ = [
     "ARM_COMMAND_TOPIC",
     "BagReadError",
     "CLOCK_TOPIC",
+    "CONTROLLER_STATUS_TOPIC",
     "CMD_VEL_TOPIC",
     "EE_DESIRED_TOPIC",
     "GROUND_TRUTH_TOPIC",
@@ -73,6 +77,7 @@ PERCEPTIVE_REFERENCE_TOPIC = "/mm/perceptive_reference"
 EE_DESIRED_TOPIC = "/mm/ee_pose_desired"
 PLAN_TOPIC = "/mm/plan"
 SIM_STATUS_TOPIC = "/sim/status"
+CONTROLLER_STATUS_TOPIC = "/mm/status"
 CLOCK_TOPIC = "/clock"
 
 _PLAN_POSE_FIELDS = ("ee_x", "ee_y", "ee_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw")
@@ -294,6 +299,39 @@ def _perceptive(times: np.ndarray, rows: list[dict[str, float]], t: np.ndarray,
     return out
 
 
+_CONTROLLER_STATUS_NAME = "mm/coordination_controller"
+_WARN_LEVEL = 1  # diagnostic_msgs/DiagnosticStatus.WARN: the controller's zero safe state
+
+
+def _controller_s_ref(messages: list[_Message], clock: _Clock, t: np.ndarray,
+                      offsets: list[tuple[float, float]] | None = None) -> np.ndarray:
+    """Where the controller's reference stood (``s_ref`` of ``/mm/status``, zero-order hold) on
+    the joined path (plus its plan's offset, by the status's ``plan_t0``); NaN before the first
+    status and while the status is WARN (the zero safe state)."""
+    times, values = [], []
+    offset_of = dict(offsets or [])
+    for m in messages:
+        for status in m.msg.status:
+            if status.name != _CONTROLLER_STATUS_NAME:
+                continue
+            kv = {item.key: item.value for item in status.values}
+            try:
+                value = float(kv["s_ref"])
+                plan = float(kv.get("plan_t0", "nan"))
+            except (KeyError, ValueError):
+                continue
+            if len(offset_of) > 1:
+                value += offset_of.get(plan, math.nan)
+            if int(status.level) == _WARN_LEVEL:
+                value = math.nan
+            times.append(clock.stamp_or_receive(m))
+            values.append(value)
+    if not times:
+        return np.full(t.size, np.nan)
+    order = np.argsort(np.asarray(times), kind="stable")
+    return _zero_order_hold(np.asarray(times)[order], np.asarray(values)[order], t)
+
+
 def _desired_pose(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.ndarray:
     if not messages:
         return np.full((t.size, 7), np.nan)
@@ -480,7 +518,8 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
 
     bag = Path(bag_dir)
     topics = (JOINT_STATES_TOPIC, GROUND_TRUTH_TOPIC, ODOM_TOPIC, CMD_VEL_TOPIC, ARM_COMMAND_TOPIC,
-              PERCEPTIVE_REFERENCE_TOPIC, EE_DESIRED_TOPIC, PLAN_TOPIC, SIM_STATUS_TOPIC, CLOCK_TOPIC)
+              PERCEPTIVE_REFERENCE_TOPIC, EE_DESIRED_TOPIC, PLAN_TOPIC, SIM_STATUS_TOPIC, CONTROLLER_STATUS_TOPIC,
+              CLOCK_TOPIC)
     messages, _ = _load_messages(bag, topics)
     arm_joints = tuple(robot_params().arm_joints)
 
@@ -509,6 +548,7 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
             cmd_base=_commands_base(messages.get(CMD_VEL_TOPIC, []), clock, t),
             cmd_arm=_commands_arm(messages.get(ARM_COMMAND_TOPIC, []), clock, t, arm_joints),
             s_star=perceptive["s_star"], s_b=perceptive["s_b"], s_a=perceptive["s_a"],
+            s_ref=_controller_s_ref(messages.get(CONTROLLER_STATUS_TOPIC, []), clock, t, offsets),
             blocked_intervals=tuple(_blocked_intervals(messages.get(SIM_STATUS_TOPIC, []), clock, float(t[-1]))),
             scenario=scenario if scenario is not None else str(info.get("scenario", bag.name)),
             method=method if method is not None else str(info.get("method", "")),

@@ -9,7 +9,7 @@
   than exactly 0) at a sample ``t >= t0 + STOP_GRACE_S``, where the plan *stopped* at ``t0``:
   from ``t0`` to ``t`` the plan has not grown (no ``ref_t`` in ``(t0, t]``) and at every sample
   in ``[t0, t]`` the controller's reference has reached the plan's end (``s_ref >= end(t) -
-  1e-6``, ``end(t)`` the largest ``ref_s`` with ``ref_t <= t``) or the controller sends its
+  END_TOLERANCE_M``, ``end(t)`` the largest ``ref_s`` with ``ref_t <= t``) or the controller sends its
   zero safe state (``s_ref`` NaN). The controller rests with exact zeros (docs/coordination.md).
 - ``off_path``: at some sample no point of the plan's path lies within ``OFF_PATH_M`` in position
   *and* ``OFF_PATH_YAW_RAD`` in yaw of the measured EE (one path point must satisfy both; the
@@ -39,6 +39,7 @@ from mm_bringup.metrics import yaw_from_quaternion
 from mm_bringup.runlog import RunLog
 
 __all__ = [
+    "END_TOLERANCE_M",
     "INVARIANTS",
     "InvariantError",
     "OFF_PATH_M",
@@ -63,7 +64,9 @@ OFF_PATH_YAW_RAD = 0.3
 RETRACE_M = 0.02
 _TRACK_BACK_M = 0.1  # m of arc behind the previous estimate searched by the tracker
 _TRACK_FORWARD_M = 0.5  # m of arc ahead
-_END_TOLERANCE = 1e-6  # m of s: the reference "has reached" the plan's end
+#: The reference "has reached" the plan's end within this [m of s] (the controller's status prints
+#: s_ref to 0.1 mm, and a graph run's s_ref comes from it).
+END_TOLERANCE_M = 1e-4
 
 
 class InvariantError(ValueError):
@@ -114,7 +117,7 @@ def _moves_after_stop(log: RunLog) -> float | None:
     has_plan = idx >= 0
     end = np.where(has_plan, log.ref_s[np.clip(idx, 0, None)], np.nan)
     grew_at = np.where(has_plan, log.ref_t[np.clip(idx, 0, None)], -math.inf)
-    at_end = has_plan & (np.isnan(s_ref) | (s_ref >= end - _END_TOLERANCE))
+    at_end = has_plan & (np.isnan(s_ref) | (s_ref >= end - END_TOLERANCE_M))
     t0: float | None = None
     for k in range(t.size):
         if not at_end[k]:
