@@ -55,12 +55,23 @@ def test_analyze_cli_missing_topic_exits_2_and_names_it(tmp_path, capsys) -> Non
     assert not (tmp_path / "out" / "metrics.json").exists()
 
 
-def _two_runs(tmp_path, scenario: str = "e1_test") -> list:
-    trad = straight_line_log(offset=(0.03, 0.0, 0.04), method="traditional")  # 50 mm contour
-    per = straight_line_log(offset=(0.006, 0.0, 0.008), method="perceptive")  # 10 mm contour
+def _completing(log: RunLog) -> RunLog:
+    """The log's EE with its offset only before 8 s, then on the path up to its end (it completes)."""
+    ee = log.ee_pose_measured.copy()
+    late = log.t >= 8.0
+    ee[late, 0], ee[late, 2] = 1.0, 0.5
+    return RunLog(**{**log.__dict__, "ee_pose_measured": ee})
+
+
+def _two_runs(tmp_path, scenario: str = "e1_test", complete: bool = True) -> list:
+    kwargs = {"lag_m": 0.0, "ee_yaw": 0.0, "t_end": 12.0} if complete else {}
+    trad = straight_line_log(offset=(0.03, 0.0, 0.04), method="traditional", **kwargs)  # 50 mm contour early
+    per = straight_line_log(offset=(0.006, 0.0, 0.008), method="perceptive", **kwargs)  # 10 mm contour early
     dirs = []
     for log in (trad, per):
         log = RunLog(**{**log.__dict__, "scenario": scenario})
+        if complete:
+            log = _completing(log)
         d = tmp_path / log.method
         write_run(log, d, plots=False)
         dirs.append(d)
@@ -72,9 +83,14 @@ def test_compare_renders_table_ratios_and_figures(tmp_path) -> None:
     out = tmp_path / "report"
     assert cli.main(["compare", *map(str, dirs), "--out", str(out)]) == 0
     md = (out / "report.md").read_text()
-    assert "| metric | traditional | perceptive |" in md
-    row = next(line for line in md.splitlines() if line.startswith("| rms_contour_error_m | 0.05"))
-    assert row == "| rms_contour_error_m | 0.05 | 0.01 |"
+    assert "| metric | traditional | perceptive |" in md and "(INCOMPLETE)" not in md
+    lines = md.splitlines()
+    table = lines.index("| metric | traditional | perceptive |")
+    assert lines[table + 2].startswith("| final_path_progress | 1 | 1 |")  # progress, then completion, first
+    assert lines[table + 3].startswith("| completion_time_s | 8.95 | 8.95 |")  # y = 1.99 m at 9.95 s, log from 1 s
+    row = next(line for line in md.splitlines() if line.startswith("| rms_contour_error_m |"))
+    trad_rms, per_rms = (float(v) for v in row.strip("|").split("|")[1:3])
+    assert per_rms == pytest.approx(0.2 * trad_rms, rel=1e-3)
     ratios = md[md.index("Ratios to traditional"):]
     assert re.search(r"\| rms_contour_error_m \| 0\.2 \|", ratios)
     assert "| RMS contour error perceptive / traditional | ≤ 0.3 | 0.2 | pass |" in md
@@ -84,6 +100,27 @@ def test_compare_renders_table_ratios_and_figures(tmp_path) -> None:
         _png_size(out / rel)
     page = (out / "report.html").read_text()
     assert page.count("<img ") == len(PLOT_FILES) and "<td>0.2</td>" in page
+
+
+def test_compare_marks_incomplete_runs_and_takes_no_ratio_with_them(tmp_path) -> None:
+    dirs = _two_runs(tmp_path, complete=False)  # both stop 0.1 m short of the end
+    paths = render_report(dirs, tmp_path / "report")
+    md = paths["markdown"].read_text()
+    assert "| metric | traditional (INCOMPLETE) | perceptive (INCOMPLETE) |" in md
+    assert "INCOMPLETE (never reached the end of its path" in md
+    ratios = md[md.index("Ratios to traditional"):]
+    assert "| rms_contour_error_m | — (incomplete) |" in ratios
+    row = next(line for line in md.splitlines() if line.startswith("| RMS contour error perceptive / traditional"))
+    assert "INCOMPLETE: no ratio" in row and row.endswith("| n/a |")
+
+
+def test_analyze_prints_progress_and_completion_beside_the_errors(tmp_path, capsys) -> None:
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    ab.write_bag(run_dir / "bag")
+    assert cli.main(["analyze", str(run_dir / "bag"), "--out", str(tmp_path / "a"), "--no-plots"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "RMS contour" in x)
+    assert re.search(r"progress [0-9.]+, INCOMPLETE \(never reached the end\); RMS contour 20\.00 mm", line)
 
 
 def test_target_checks_flag_misses() -> None:

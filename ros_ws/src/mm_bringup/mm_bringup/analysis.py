@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from mm_bringup.bagread import BagReadError, read_bag
-from mm_bringup.metrics import compute_metrics, write_metrics
+from mm_bringup.metrics import compute_metrics, is_complete, write_metrics
 from mm_bringup.plots import write_plots
 from mm_bringup.runlog import RunLog
 
@@ -104,9 +104,9 @@ def run(args: argparse.Namespace) -> int:
     def mm(value: float | None) -> str:
         return "n/a" if value is None else f"{1e3 * value:.2f} mm"
 
-    print(f"mm analyze: {m['scenario']} / {m['method'] or '?'}: RMS contour {mm(m['rms_contour_error_m'])}, "
-          f"RMS time {mm(m['rms_time_error_m'])}, progress {m['final_path_progress']}, "
-          f"completion {m['completion_time_s']} s")
+    done = f"completion {m['completion_time_s']} s" if is_complete(m) else "INCOMPLETE (never reached the end)"
+    print(f"mm analyze: {m['scenario']} / {m['method'] or '?'}: progress {m['final_path_progress']}, {done}; "
+          f"RMS contour {mm(m['rms_contour_error_m'])}, RMS time {mm(m['rms_time_error_m'])}")
     print(f"mm analyze: wrote {result.metrics_path.parent}/ (metrics.json, runlog.npz, "
           f"{', '.join(p.name for p in result.plots.values())})")
     return 0

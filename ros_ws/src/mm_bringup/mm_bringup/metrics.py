@@ -39,6 +39,7 @@ __all__ = [
     "TRACK_YAW_LENGTH_M",
     "compute_metrics",
     "error_series",
+    "is_complete",
     "motion_speeds",
     "project_onto_path",
     "track_along_path",
@@ -495,6 +496,12 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         "final_path_progress": progress,
         "completion_time_s": completion,
     }
+
+
+def is_complete(metrics: dict[str, Any]) -> bool:
+    """Whether a run completed its path (``completion_time_s`` not null): only such runs enter
+    error ratios, since a robot that stalls early has small errors for nothing."""
+    return metrics.get("completion_time_s") is not None
 
 
 def write_metrics(metrics: dict[str, Any], path: Path | str) -> Path:

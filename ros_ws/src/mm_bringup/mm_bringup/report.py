@@ -3,8 +3,10 @@
 Each run directory holds ``metrics.json`` and a run log (``runlog.npz`` + ``runlog.json``), as
 written by the runners or by ``mm analyze``. The report directory receives:
 
-- ``report.md``: per scenario, the metrics table side by side, the ratios of every method to
-  ``traditional``, the blocked-interval table, the issue-6 target checks (for scenarios named
+- ``report.md``: per scenario, the metrics table side by side (progress and completion first, so
+  they stand beside every error figure; a run that never completed its path is marked
+  INCOMPLETE), the ratios of every method to ``traditional`` (on completed runs only: a robot
+  that stalls early has small errors for nothing), the blocked-interval table, the issue-6 target checks (for scenarios named
   ``e1_*`` / ``e2_*``) and the figures;
 - the PNG figures, per scenario (``<scenario>/errors.png`` etc., runs overlaid);
 - ``report.html``: the same content as plain HTML.
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from mm_bringup.metrics import is_complete
 from mm_bringup.plots import write_plots
 from mm_bringup.runlog import RunLog, RunLogError
 
@@ -40,9 +43,9 @@ __all__ = [
 
 #: Rows of the metrics table, in order.
 TABLE_KEYS: tuple[str, ...] = (
-    "duration_s", "rms_contour_error_m", "max_contour_error_m", "rms_time_error_m", "max_time_error_m",
-    "rms_yaw_error_rad", "max_yaw_error_rad", "rms_time_yaw_error_rad", "max_cmd_linear_mps",
-    "max_cmd_angular_radps", "max_cmd_joint_radps", "final_path_progress", "completion_time_s", "blocked_time_s",
+    "final_path_progress", "completion_time_s", "duration_s", "rms_contour_error_m", "max_contour_error_m",
+    "rms_time_error_m", "max_time_error_m", "rms_yaw_error_rad", "max_yaw_error_rad", "rms_time_yaw_error_rad",
+    "max_cmd_linear_mps", "max_cmd_angular_radps", "max_cmd_joint_radps", "blocked_time_s",
 )
 #: Metrics whose ratio to the traditional run is reported.
 RATIO_KEYS: tuple[str, ...] = (
@@ -168,9 +171,14 @@ def target_checks(scenario: str, runs: Sequence[RunResult]) -> list[tuple[str, s
     prefix = scenario.split("_", 1)[0].lower()
     if prefix in CONTOUR_RATIO_TARGETS:
         limit = CONTOUR_RATIO_TARGETS[prefix]
-        ratio = _ratio(per.get("rms_contour_error_m"), trad.get("rms_contour_error_m"))
-        rows.append(("RMS contour error perceptive / traditional", f"≤ {limit}", _fmt(ratio),
-                     verdict(None if ratio is None else ratio <= limit)))
+        incomplete = [name for name, m in (("perceptive", per), (BASELINE, trad)) if not is_complete(m)]
+        if incomplete:
+            rows.append(("RMS contour error perceptive / traditional", f"≤ {limit}",
+                         f"— ({' and '.join(incomplete)} INCOMPLETE: no ratio)", "n/a"))
+        else:
+            ratio = _ratio(per.get("rms_contour_error_m"), trad.get("rms_contour_error_m"))
+            rows.append(("RMS contour error perceptive / traditional", f"≤ {limit}", _fmt(ratio),
+                         verdict(None if ratio is None else ratio <= limit)))
     for block in _base_blocks(per):
         where = f"base block at {block['start_s']:.2f} s"
         growth, rest, resume = block.get("error_growth_m"), block.get("rest_latency_s"), block.get("resume_latency_s")
@@ -241,8 +249,12 @@ def _to_html(blocks: list[Block], title: str) -> str:
 
 def _scenario_blocks(scenario: str, runs: list[RunResult], out: Path) -> list[Block]:
     blocks: list[Block] = [("h", 2, f"Scenario {scenario}")]
-    labels = [r.label for r in runs]
+    labels = [r.label if is_complete(r.metrics) else f"{r.label} (INCOMPLETE)" for r in runs]
     blocks.append(("p", "Runs: " + ", ".join(f"{r.label} = {r.path}" for r in runs)))
+    incomplete = [r.label for r in runs if not is_complete(r.metrics)]
+    if incomplete:
+        blocks.append(("p", f"INCOMPLETE (never reached the end of its path; its errors are over the part it "
+                            f"drove): {', '.join(incomplete)}."))
     rows = [[key] + [_fmt(r.metrics.get(key)) for r in runs] for key in TABLE_KEYS]
     blocks.append(("table", ["metric"] + labels, rows))
 
@@ -251,8 +263,14 @@ def _scenario_blocks(scenario: str, runs: list[RunResult], out: Path) -> list[Bl
     if baseline and others:
         base = baseline[0]
         blocks.append(("h", 3, f"Ratios to {BASELINE}"))
-        ratio_rows = [[key] + [_fmt(_ratio(r.metrics.get(key), base.metrics.get(key))) for r in others]
-                      for key in RATIO_KEYS]
+        blocks.append(("p", "On completed runs only: a ratio with an INCOMPLETE run is left out."))
+
+        def ratio_cell(r: RunResult, key: str) -> str:
+            if not (is_complete(r.metrics) and is_complete(base.metrics)):
+                return "— (incomplete)"
+            return _fmt(_ratio(r.metrics.get(key), base.metrics.get(key)))
+
+        ratio_rows = [[key] + [ratio_cell(r, key) for r in others] for key in RATIO_KEYS]
         blocks.append(("table", ["metric"] + [f"{r.label} / {base.label}" for r in others], ratio_rows))
 
     block_rows = []
