@@ -44,7 +44,7 @@ def _line_log(t_end: float = 14.0, ee_offset: np.ndarray | None = None, ee_yaw: 
 
 def test_a_clean_run_keeps_every_invariant() -> None:
     verdict = judge_details(_line_log())
-    assert verdict.violations == () and verdict.first_s == {}
+    assert verdict.violations == () and verdict.first_s == {} and verdict.after_stop_s == 0.0
     assert judge(_line_log()) == []
     assert INVARIANTS == ("non_finite_command", "moves_after_stop", "off_path", "retrace")
 
@@ -70,6 +70,7 @@ def test_moves_after_stop_needs_two_seconds_past_the_stop() -> None:
     verdict = judge_details(_line_log(cmd_arm=arm))
     assert verdict.violations == ("moves_after_stop",)
     assert verdict.first_s["moves_after_stop"] == pytest.approx(12.1)
+    assert verdict.after_stop_s == pytest.approx(0.01) and verdict.after_stop_max_command == pytest.approx(1e-6)
 
 
 def test_moves_after_stop_counts_from_when_the_reference_reaches_the_end() -> None:

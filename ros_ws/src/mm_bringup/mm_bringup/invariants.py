@@ -80,10 +80,15 @@ class Verdict:
     Attributes:
         violations: Names of the violated invariants, in :data:`INVARIANTS` order.
         first_s: Name -> time of the first violating sample [s] on the log's clock.
+        after_stop_s: Time with non-zero commands past the stop's grace [s] (sample periods
+            summed), 0 when none: a few corrections of a drift or a robot that keeps going.
+        after_stop_max_command: Largest |command| entry then [m/s, rad/s], 0 when none.
     """
 
     violations: tuple[str, ...]
     first_s: dict[str, float]
+    after_stop_s: float = 0.0
+    after_stop_max_command: float = 0.0
 
 
 # --------------------------------------------------------------------------- non_finite_command
@@ -103,7 +108,8 @@ def _non_finite_command(log: RunLog) -> float | None:
 
 
 # --------------------------------------------------------------------------- moves_after_stop
-def _moves_after_stop(log: RunLog) -> float | None:
+def _moves_after_stop(log: RunLog) -> np.ndarray:
+    """Mask of the samples that violate moves_after_stop (see the module docstring)."""
     t = log.t
     commands = np.concatenate([log.cmd_base, log.cmd_arm], axis=1)
     moving = np.any(np.isfinite(commands) & (commands != 0.0), axis=1)
@@ -118,6 +124,7 @@ def _moves_after_stop(log: RunLog) -> float | None:
     end = np.where(has_plan, log.ref_s[np.clip(idx, 0, None)], np.nan)
     grew_at = np.where(has_plan, log.ref_t[np.clip(idx, 0, None)], -math.inf)
     at_end = has_plan & (np.isnan(s_ref) | (s_ref >= end - END_TOLERANCE_M))
+    violating = np.zeros(t.size, dtype=bool)
     t0: float | None = None
     for k in range(t.size):
         if not at_end[k]:
@@ -125,9 +132,8 @@ def _moves_after_stop(log: RunLog) -> float | None:
             continue
         if t0 is None or grew_at[k] > t0:  # the stop begins here (or the plan grew since)
             t0 = float(t[k])
-        if moving[k] and t[k] >= t0 + STOP_GRACE_S - 1e-9:
-            return float(t[k])
-    return None
+        violating[k] = moving[k] and t[k] >= t0 + STOP_GRACE_S - 1e-9
+    return violating
 
 
 # --------------------------------------------------------------------------- off_path
@@ -288,14 +294,19 @@ def judge_details(log: RunLog) -> Verdict:
     Raises:
         InvariantError: ``s_ref`` is missing from a run whose controller commanded motion.
     """
-    checks = {"non_finite_command": _non_finite_command, "moves_after_stop": _moves_after_stop,
+    after_stop = _moves_after_stop(log)
+    first_after_stop = float(log.t[np.argmax(after_stop)]) if np.any(after_stop) else None
+    checks = {"non_finite_command": _non_finite_command, "moves_after_stop": lambda _log: first_after_stop,
               "off_path": _off_path, "retrace": _retrace}
     first: dict[str, float] = {}
     for name in INVARIANTS:
         when = checks[name](log)
         if when is not None:
             first[name] = when
-    return Verdict(tuple(name for name in INVARIANTS if name in first), first)
+    commands = np.abs(np.concatenate([log.cmd_base, log.cmd_arm], axis=1)[after_stop])
+    peak = float(np.nanmax(commands)) if commands.size else 0.0
+    return Verdict(tuple(name for name in INVARIANTS if name in first), first,
+                   float(np.sum(np.gradient(log.t)[after_stop])), peak)
 
 
 def judge(log: RunLog) -> list[str]:
