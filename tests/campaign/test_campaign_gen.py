@@ -121,6 +121,14 @@ def test_blocks_stand_where_the_stream_drives_into_them() -> None:
                     assert np.linalg.norm(axes[:3]) >= 0.25 - 1e-9
 
 
+@pytest.mark.parametrize("motion", [(4.0, 6.0), (8.0, 16.0)])
+def test_many_seeds_draw_without_failing(motion: tuple[float, float]) -> None:
+    config = GeneratorConfig(motion_s=motion)
+    for seed in range(15):
+        for d in draw_scenarios(seed, 16, config):
+            assert d.mapping["scenario"]["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0
+
+
 def test_bad_ranges_are_rejected() -> None:
     with pytest.raises(ValueError, match="motion_s"):
         GeneratorConfig(motion_s=(8.0, 4.0))

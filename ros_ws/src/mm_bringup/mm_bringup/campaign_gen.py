@@ -64,6 +64,7 @@ _START_DELAY_S = 1.0  # s of still puck before every stream (but ``human``, whic
 _MOVING_LEVEL = 0.25  # Joy units: a linear deflection this large moves the EE (deadband 0.05)
 _LEAD_IN_S = 1.0  # s the stream must already move (forward, for a base block) before a block
 _SAMPLE_HZ = 20.0  # Hz at which the generator inspects a stream
+_ATTEMPTS = 100  # draws of a stream before giving up on placing its events
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class GeneratorConfig:
 
     Attributes:
         motion_s: Range of the operator's motion time [s] (a long block needs at least
-            ``LONG_BLOCK_S + 2`` s and gets it).
+            ``LONG_BLOCK_S + 2.5`` s and gets it; a stream that offers no place for its events is
+            drawn again, 1 s longer every 10 tries).
         tail_s: Still puck after the motion [s]: time to finish the plan, settle and be judged
             (``moves_after_stop`` looks 2 s past the stop).
         base_lag_s: Range of the base drive's first-order lag [s].
@@ -343,8 +345,8 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
     """Scenario ``index`` of the campaign drawn from ``seed``.
 
     Raises:
-        RuntimeError: no stream of the drawn kind offered a place for the drawn events in 50 tries
-            (a generator bug; never seen).
+        RuntimeError: no stream of the drawn kind offered a place for the drawn events in 100 tries
+            (the motion grows by 1 s every 10 tries; a generator bug if it happens).
     """
     cfg = config or GeneratorConfig()
     stream, event = _stream_kind(seed, index), _event_kind(seed, index)
@@ -357,8 +359,9 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
         low = max(low, LONG_BLOCK_S + 2.5)
         high = max(high, low)
     needs_forward = event in ("base_block", "both", "overlapping", "long")
-    for _attempt in range(50):
-        motion = rng.uniform(low, high)
+    for attempt in range(_ATTEMPTS):
+        stretch = 1.0 * (attempt // 10)  # s: a stream too short for its events grows, 1 s per 10 tries
+        motion = rng.uniform(low, high) + stretch
         profile, params = _stream(stream, rng, motion, psi, needs_forward, cfg)
         windows = _windows(profile, params, psi)
         total = make_profile(profile, **params).duration + cfg.tail_s
@@ -367,7 +370,8 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
         if events is not None:
             break
     else:
-        raise RuntimeError(f"campaign seed {seed} index {index}: no place for {event} events in a {stream} stream")
+        raise RuntimeError(f"campaign seed {seed} index {index}: no place for {event} events in a {stream} stream "
+                           f"in {_ATTEMPTS} tries")
     name = f"c{seed}_{index:03d}_{stream}_{event}"
     description = (f"campaign seed {seed}, scenario {index}: {stream} stream ({profile}), events {event}; "
                    f"base lag {lag:.2f} s, dead start {dead_start:.2f} s, initial yaw {psi:.2f} rad")
