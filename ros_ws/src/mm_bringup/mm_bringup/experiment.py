@@ -3,7 +3,9 @@
 ``--runner graph`` (default) runs the real node graph on the PyBullet stand-in and records
 ``DIR/bag``; the run is then scored from the bag alone. ``--runner inprocess`` runs the same core
 and the same stand-in without DDS: fast and deterministic, for sweeps. Both write ``DIR/run.json``,
-``DIR/metrics.json``, the run log and the plots.
+``DIR/metrics.json``, the run log, the plots and ``DIR/invariants.json`` (the violated invariants
+of :mod:`mm_bringup.invariants` and when each was first violated), and print the verdict, so a
+campaign's failure file (``--scenario DIR/failures/X.yaml``) shows whether it replays.
 """
 
 from __future__ import annotations
@@ -66,5 +68,21 @@ def run(args: argparse.Namespace) -> int:
         return 2
     metrics = json.loads((args.out / "metrics.json").read_text())
     print(f"mm experiment: RMS contour {1000 * metrics['rms_contour_error_m']:.2f} mm, "
-          f"completion {metrics['completion_time_s']} s, {log.n_samples} samples")
+          f"progress {metrics['final_path_progress']}, completion {metrics['completion_time_s']} s, "
+          f"{log.n_samples} samples")
+    print(f"mm experiment: violations: {write_verdict(log, args.out)}")
     return 0
+
+
+def write_verdict(log: RunLog, out: Path) -> str:
+    """Judge the run's invariants, write ``out/invariants.json``; returns the verdict in words."""
+    from mm_bringup.invariants import InvariantError, judge_details
+
+    try:
+        verdict = judge_details(log)
+    except InvariantError as error:
+        (out / "invariants.json").write_text(json.dumps({"error": str(error)}, indent=2) + "\n")
+        return f"not judged ({error})"
+    (out / "invariants.json").write_text(json.dumps(
+        {"violations": list(verdict.violations), "first_s": verdict.first_s}, indent=2) + "\n")
+    return ", ".join(f"{name} (first at {verdict.first_s[name]:.2f} s)" for name in verdict.violations) or "none"
