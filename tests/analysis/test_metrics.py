@@ -220,3 +220,22 @@ def test_tracking_stays_on_the_outward_leg_of_a_reversal() -> None:
     assert metrics["completion_time_s"] is None
     tracked = track_along_path(ee, path, s)
     np.testing.assert_allclose(tracked.s, ee_x, atol=1e-9)
+
+
+def test_an_ee_pushed_back_on_a_reversal_does_not_jump_to_a_leg_planned_later() -> None:
+    # Out along +x to 0.3 m (planned by 3 s) and back (planned 3-6 s); the EE gets to 0.2 m by
+    # 2 s, is pushed back 2 cm by 2.5 s (an obstacle) and then stands there.
+    x = np.concatenate([np.linspace(0.0, 0.3, 31), np.linspace(0.29, 0.0, 30)])
+    path = np.column_stack([x, np.zeros_like(x), np.full_like(x, 0.5)])
+    s = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(x)))])
+    t = np.arange(0.0, 8.0 + 1e-9, 0.01)
+    ee_x = np.where(t < 2.0, 0.1 * t, np.maximum(0.2 - 0.04 * (t - 2.0), 0.18))
+    ee = np.column_stack([ee_x, np.zeros(t.size), np.full(t.size, 0.5)])
+    log = RunLog(t=t, ee_pose_measured=poses(ee, 0.0), base_pose=np.zeros((t.size, 3)), q_arm=np.zeros((t.size, 7)),
+                 ref_s=s, ref_t=s / 0.1, ref_pose=poses(path, 0.0))
+    metrics = compute_metrics(log)
+    assert metrics["final_path_progress"] == pytest.approx(0.18 / 0.6, abs=1e-6)  # not (0.6 - 0.18) / 0.6
+    assert metrics["completion_time_s"] is None
+    # Without the plan's times the later leg, which the EE moves along, would capture it.
+    untimed = track_along_path(ee, path, s)
+    assert untimed.s[-1] == pytest.approx(0.6 - 0.18, abs=1e-6)

@@ -35,6 +35,8 @@ __all__ = [
     "REST_LINEAR_MPS",
     "TRACK_BACK_M",
     "TRACK_FORWARD_M",
+    "TRACK_MOTION_M",
+    "TRACK_MOTION_SAMPLES",
     "TRACK_TIE_M",
     "TRACK_YAW_LENGTH_M",
     "compute_metrics",
@@ -71,6 +73,10 @@ TRACK_BACK_M = 0.05
 TRACK_FORWARD_M = 0.5
 #: Runs of path within this of the nearest distance compete for the tracked progress [m].
 TRACK_TIE_M = 0.005
+#: The EE's motion that picks among them: its displacement over this many samples ...
+TRACK_MOTION_SAMPLES = 10
+#: ... when at least this long [m] (in the tracker's space, yaw counted as L yaw).
+TRACK_MOTION_M = 0.001
 #: The length one radian of yaw counts for in progress tracking [m] (the plan's default
 #: characteristic length): progress is tracked in (x, y, z, L yaw), so a plan that rotates in place
 #: is progressed through by rotating, not by standing at its position.
@@ -213,12 +219,18 @@ def _project_brute_force(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return dist.min(axis=1)
 
 
-def _continuous_pick(dist: np.ndarray, seg_s: np.ndarray, s_prev: float) -> int:
-    """The tracked segment: among the runs of consecutive segments within ``TRACK_TIE_M`` of the
-    nearest distance, the one whose nearest point (ties: the last) is nearest in s to ``s_prev``
-    (ties: the larger s). A path that comes back along itself offers two such runs; the tracker
-    stays on the one it is on."""
+def _continuous_pick(dist: np.ndarray, seg_s: np.ndarray, s_prev: float, tangents: np.ndarray,
+                     motion: np.ndarray | None) -> int:
+    """The tracked segment among those within ``TRACK_TIE_M`` of the nearest distance (a path that
+    comes back along itself offers two legs). While the EE moves (``motion``: its recent
+    displacement in the tracker's space), only the segments it moves forward along count, if any.
+    They form runs of consecutive segments, each offering its nearest point (ties: the last); the
+    run nearest in s to ``s_prev`` wins (ties: the larger s). So an EE that stalls stays on its
+    leg, and one that turns back with a reversal, even cutting its corner, follows the return leg."""
     near = np.flatnonzero(dist <= dist.min() + TRACK_TIE_M)
+    if motion is not None and near.size > 1:
+        along = near[tangents[near] @ motion > 0.0]
+        near = along if along.size else near
     best, best_gap = -1, math.inf
     for piece in np.split(near, np.flatnonzero(np.diff(near) > 1) + 1):
         d_piece = dist[piece]
@@ -232,7 +244,8 @@ def _continuous_pick(dist: np.ndarray, seg_s: np.ndarray, s_prev: float) -> int:
 def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
                      back_m: float = TRACK_BACK_M, forward_m: float = TRACK_FORWARD_M,
                      yaw: np.ndarray | None = None, path_yaw: np.ndarray | None = None,
-                     yaw_length_m: float = TRACK_YAW_LENGTH_M) -> PathProjection:
+                     yaw_length_m: float = TRACK_YAW_LENGTH_M, times: np.ndarray | None = None,
+                     path_times: np.ndarray | None = None) -> PathProjection:
     """Progress along the path, searched in a window around the previous estimate.
 
     The first valid point is projected onto the first ``forward_m`` of the path (a run starts at
@@ -240,7 +253,11 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
     meets ``[s_prev - back_m, s_prev + forward_m]``, so a self-intersecting path does not make the
     estimate jump to another branch; where the window holds several runs of segments about as near
     (within ``TRACK_TIE_M``: a reversal's return leg over its outward leg, a loop's end over its
-    start) the run nearest in s to the previous estimate wins. The cost per point does not grow
+    start) the run the EE moves forward along (its displacement over ``TRACK_MOTION_SAMPLES``
+    samples, when at least ``TRACK_MOTION_M``) and, among those, the one nearest in s to the
+    previous estimate wins. With ``times`` and ``path_times`` only the segments begun by a point's
+    time count (``path_times[i] <= times[k]``): the robot cannot be on a part of the plan that did
+    not exist yet, such as a later leg over the same line. The cost per point does not grow
     with the path length (besides a binary search). With ``yaw`` and ``path_yaw`` the projection is in
     ``(x, y, z, yaw_length_m * yaw)``: a stretch of the path that rotates in place is progressed
     through by rotating (each point's yaw is unwrapped against each segment's start).
@@ -254,6 +271,8 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
         yaw: (N,) yaw of the points [rad] (optional, with ``path_yaw``).
         path_yaw: (M,) yaw at the vertices [rad], unwrapped.
         yaw_length_m: The length one radian of yaw counts for [m].
+        times: (N,) times of the points [s] (optional, with ``path_times``).
+        path_times: (M,) time each vertex was appended to the plan [s], same clock.
 
     Returns:
         The windowed projection (NaN before the first valid point); ``distance_m`` is the
@@ -272,6 +291,10 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
     if use_yaw:
         length2 = length2 + (yaw_length_m * yaw_delta) ** 2
     m = start.shape[0]
+    if times is not None and path_times is not None:  # segments begun by each point's time
+        begun = np.searchsorted(np.asarray(path_times, dtype=float), np.asarray(times, dtype=float), side="right")
+    else:
+        begun = np.full(n, m)
     distance = np.full(n, np.nan)
     segment = np.full(n, -1, dtype=int)
     fraction = np.zeros(n)
@@ -285,12 +308,13 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
             continue
         if s_prev is None:  # the run starts at the start of the path
             lo = 0
-            hi = min(max(int(np.searchsorted(path_s, path_s[0] + forward_m, side="right")), 1), m)
+            hi = min(max(int(np.searchsorted(path_s, path_s[0] + forward_m, side="right")), 1), m, int(begun[k]))
         else:
             lo = int(np.searchsorted(path_s, s_prev - back_m, side="left")) - 1
-            hi = int(np.searchsorted(path_s, s_prev + forward_m, side="right"))
+            hi = min(int(np.searchsorted(path_s, s_prev + forward_m, side="right")), int(begun[k]))
             lo = min(max(lo, 0), m - 1)
-            hi = min(max(hi, lo + 1), m)
+        lo = min(lo, max(hi - 1, 0))
+        hi = min(max(hi, lo + 1), m)
         if use_yaw:
             # 4-D segments (x, y, z, L yaw); the point's yaw unwrapped against each segment start
             w = np.empty((hi - lo, 4))
@@ -309,7 +333,16 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
         diff = w - u[:, None] * d4
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         seg_s = path_s[lo:hi] + u * (path_s[lo + 1:hi + 1] - path_s[lo:hi])
-        best = _continuous_pick(dist, seg_s, path_s[0] if s_prev is None else s_prev)
+        motion = None
+        j = k - TRACK_MOTION_SAMPLES
+        if j >= 0 and np.all(np.isfinite(points[j])):
+            step = np.empty(d4.shape[1])
+            step[:3] = p - points[j]
+            if use_yaw:
+                step[3] = yaw_length_m * float(_wrap(yaw[k] - yaw[j])) if math.isfinite(float(yaw[j])) else 0.0
+            if float(np.linalg.norm(step)) >= TRACK_MOTION_M:
+                motion = step
+        best = _continuous_pick(dist, seg_s, path_s[0] if s_prev is None else s_prev, d4, motion)
         i = lo + best
         fraction[k] = u[best]
         distance[k] = float(np.linalg.norm(diff[best, :3]))
@@ -369,7 +402,7 @@ def error_series(log: RunLog) -> ErrorSeries:
     time_error = np.linalg.norm(ee - ref_at_t, axis=1)
     yaw_time = _wrap(ee_yaw - np.interp(log.t, log.ref_t, ref_yaw))
 
-    tracked = track_along_path(ee, ref, log.ref_s, yaw=ee_yaw, path_yaw=ref_yaw)
+    tracked = track_along_path(ee, ref, log.ref_s, yaw=ee_yaw, path_yaw=ref_yaw, times=log.t, path_times=log.ref_t)
     to_end = np.linalg.norm(ee - ref[-1], axis=1)
     yaw_to_end = _wrap(ee_yaw - ref_yaw[-1])
     return ErrorSeries(projection.distance_m, time_error, yaw_contour, yaw_time, tracked.s, to_end, yaw_to_end)
