@@ -169,3 +169,23 @@ def test_a_reversal_is_progress_not_retrace() -> None:
                      ref_pose=np.hstack([path, _quat(np.zeros_like(x))]), cmd_base=np.zeros((t.size, 2)),
                      cmd_arm=np.zeros((t.size, 7)), s_ref=np.minimum(SPEED * t, arc[-1]))
         assert "retrace" not in judge(log)
+
+
+def test_a_tight_hairpin_ahead_does_not_capture_the_tracker() -> None:
+    # The path goes 0.3 m along +x, 2 cm back along itself, then off along +y; the EE follows
+    # the first leg to the hairpin's tip and stops there (its plan ended, say).
+    leg1 = np.column_stack([np.linspace(0.0, 0.3, 151), np.zeros(151)])
+    back = np.column_stack([np.linspace(0.299, 0.28, 20), np.full(20, 0.0003)])
+    off = np.column_stack([np.full(50, 0.28), np.linspace(0.002, 0.1, 50)])
+    xy = np.vstack([leg1, back, off])
+    path = np.column_stack([xy, np.full(len(xy), 0.8)])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    t = np.round(np.arange(0.0, 6.0 + 1e-9, 0.01), 9)
+    ee = np.column_stack([np.minimum(SPEED * t, 0.3), np.full(t.size, 0.0002), np.full(t.size, 0.8)])
+    sigma, _ = track_position_arc(ee, path, t, np.zeros_like(arc))  # the whole path planned at once
+    assert np.nanmax(np.abs(sigma - np.minimum(SPEED * t, 0.3))) < 0.005  # mm of doubt at the tip only
+    log = RunLog(t=t, ee_pose_measured=np.hstack([ee, _quat(np.zeros(t.size))]), base_pose=np.zeros((t.size, 3)),
+                 q_arm=np.zeros((t.size, 7)), ref_s=arc, ref_t=np.zeros_like(arc),
+                 ref_pose=np.hstack([path, _quat(np.zeros_like(arc))]), cmd_base=np.zeros((t.size, 2)),
+                 cmd_arm=np.zeros((t.size, 7)), s_ref=np.full(t.size, arc[-1]))
+    assert "retrace" not in judge(log)

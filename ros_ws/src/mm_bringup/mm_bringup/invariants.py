@@ -208,10 +208,10 @@ def track_position_arc(points: np.ndarray, path: np.ndarray, times: np.ndarray |
 
     Each point is compared with the segments of ``[σ_prev - 0.1 m, σ_prev + 0.5 m]`` (with
     times: only the path appended by the point's time, ``path_times <= times[k]``). If a segment
-    at or ahead of σ_prev lies within ``RETRACE_M`` of the nearest distance, σ is the nearest
-    point of the first such run of consecutive segments (so a reversal's return leg or a corner
-    cut short reads as progress, and the first matching leg wins); otherwise the EE has gone back
-    and σ is its nearest point (ties: the largest σ).
+    at or ahead of σ_prev lies within ``RETRACE_M`` of the nearest distance, σ is the first local
+    minimum of the distance along the first such run of consecutive segments (so a reversal's
+    return leg or a corner cut short reads as progress, and of a tight hairpin the leg the EE is
+    on wins); otherwise the EE has gone back and σ is its nearest point (ties: the largest σ).
 
     Args:
         points: (N, 3) EE positions [m]; NaN rows keep the previous estimate.
@@ -263,8 +263,12 @@ def track_position_arc(points: np.ndarray, path: np.ndarray, times: np.ndarray |
         ahead = np.flatnonzero(near & (s_seg >= prev - 1e-9))
         if ahead.size:  # progress holds while some path at or ahead of it is nearly as near
             first_piece = ahead[: int(np.argmax(np.diff(np.append(ahead, ahead[-1] + 2)) > 1)) + 1]
-            d_piece = dist[first_piece]
-            best = int(first_piece[np.flatnonzero(d_piece <= d_piece.min() + 1e-9)[-1]])
+            # its first local minimum of the distance: a tight hairpin's far leg, in the same piece,
+            # is not where the EE is
+            j = 0
+            while j + 1 < first_piece.size and dist[first_piece[j + 1]] <= dist[first_piece[j]] + 1e-12:
+                j += 1
+            best = int(first_piece[j])
         else:  # gone back: the nearest point (ties: the largest arc length)
             cand = np.flatnonzero(dist <= dist.min() + 1e-9)
             best = int(cand[-1])
