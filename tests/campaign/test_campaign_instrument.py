@@ -18,7 +18,7 @@ from mm_bringup.scenario import load_scenario
 
 SEED = 3
 METHODS = ("perceptive", "perceptive_paper", "traditional")
-SHORT = GeneratorConfig(motion_s=(4.0, 6.0))  # a long block still gets its 7.5 s of motion
+SHORT = GeneratorConfig(motion_s=(3.0, 4.0), tail_s=4.0)  # a long block still gets its 7.5 s of motion
 RUN_KEYS = {"scenario", "method", "final_path_progress", "completion_time_s", "blocked_time_s",
             "rms_contour_error_m", "max_contour_error_m", "violations", "blocked_intervals", "error"}
 SUMMARY_KEYS = {"runs", "deadlocks", "violations", "completion_ok_pct", "ratio_median", "ratio_p90"}
@@ -32,7 +32,7 @@ def _untimed(run: dict) -> dict:
 def campaign(tmp_path_factory) -> tuple[dict, object]:
     out = tmp_path_factory.mktemp("campaign")
     assert cli.main(["campaign", "--n", "12", "--seed", str(SEED), "--jobs", "2", "--out", str(out),
-                     "--motion-s", "4", "6", "--no-progress"]) == 0
+                     "--motion-s", "3", "4", "--tail-s", "4", "--no-progress"]) == 0
     return json.loads((out / "campaign.json").read_text()), out
 
 

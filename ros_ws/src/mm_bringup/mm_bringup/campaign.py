@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -221,9 +222,11 @@ def run_campaign(n: int, seed: int, out: Path, jobs: int, runner: str = "inproce
     tasks = []
     for d in chosen:
         for method in methods:
+            run_dir = out / "graph_runs" / f"{d.name}__{method}"
+            if runner == "graph" and run_dir.exists():  # a campaign run again into DIR: a fresh recording
+                shutil.rmtree(run_dir)
             payload = {"mapping": d.mapping, "method": method, "runner": runner,
-                       "scenario_file": str(scen_dir / f"{d.name}.yaml"),
-                       "out_dir": str(out / "graph_runs" / f"{d.name}__{method}")}
+                       "scenario_file": str(scen_dir / f"{d.name}.yaml"), "out_dir": str(run_dir)}
             tasks.append(PoolTask((d.index, method), payload,
                                   _timeout_s(float(d.mapping["scenario"]["duration_s"]), runner)))
     envs = None
@@ -319,6 +322,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = GeneratorConfig(motion_s=tuple(args.motion_s), tail_s=args.tail_s)
         only = tuple(int(i) for i in args.only.split(",") if i.strip()) or None
+        if only is not None and not all(0 <= i < args.n for i in only):
+            raise ValueError(f"--only indices must be in [0, {args.n - 1}], got {list(only)}")
     except ValueError as error:
         print(f"mm campaign: {error}", file=sys.stderr)
         return 2
