@@ -23,6 +23,7 @@ from mm_bringup.runlog import RunLog
 __all__ = [
     "COMPLETION_PROGRESS_SLACK_M",
     "COMPLETION_RADIUS_M",
+    "COMPLETION_YAW_RAD",
     "ErrorSeries",
     "MOVE_ANGULAR_RADPS",
     "MOVE_JOINT_RADPS",
@@ -34,8 +35,13 @@ __all__ = [
     "REST_LINEAR_MPS",
     "TRACK_BACK_M",
     "TRACK_FORWARD_M",
+    "TRACK_MOTION_M",
+    "TRACK_MOTION_SAMPLES",
+    "TRACK_TIE_M",
+    "TRACK_YAW_LENGTH_M",
     "compute_metrics",
     "error_series",
+    "is_complete",
     "motion_speeds",
     "project_onto_path",
     "track_along_path",
@@ -65,6 +71,18 @@ MOVE_JOINT_RADPS = 0.05
 TRACK_BACK_M = 0.05
 #: Progress tracking window ahead of the previous estimate [m of s].
 TRACK_FORWARD_M = 0.5
+#: Runs of path within this of the nearest distance compete for the tracked progress [m].
+TRACK_TIE_M = 0.005
+#: The EE's motion that picks among them: its displacement over this many samples ...
+TRACK_MOTION_SAMPLES = 10
+#: ... when at least this long [m] (in the tracker's space, yaw counted as L yaw).
+TRACK_MOTION_M = 0.001
+#: The length one radian of yaw counts for in progress tracking [m] (the plan's default
+#: characteristic length): progress is tracked in (x, y, z, L yaw), so a plan that rotates in place
+#: is progressed through by rotating, not by standing at its position.
+TRACK_YAW_LENGTH_M = 0.3
+#: Completion also needs the EE's yaw this close to the yaw at the path's end [rad] (1 cm at L).
+COMPLETION_YAW_RAD = 0.033
 
 _TIE_M = 1e-9  # distances within this of the minimum are ties; the largest s wins [m]
 
@@ -201,15 +219,48 @@ def _project_brute_force(points: np.ndarray, path: np.ndarray) -> np.ndarray:
     return dist.min(axis=1)
 
 
+def _continuous_pick(dist: np.ndarray, seg_s: np.ndarray, s_prev: float, tangents: np.ndarray,
+                     motion: np.ndarray | None) -> int:
+    """The tracked segment among those within ``TRACK_TIE_M`` of the nearest distance (a path that
+    comes back along itself offers two legs). While the EE moves (``motion``: its recent
+    displacement in the tracker's space), only the segments it moves forward along count, if any.
+    They form runs of consecutive segments, each offering its nearest point (ties: the last); the
+    run nearest in s to ``s_prev`` wins (ties: the larger s). So an EE that stalls stays on its
+    leg, and one that turns back with a reversal, even cutting its corner, follows the return leg."""
+    near = np.flatnonzero(dist <= dist.min() + TRACK_TIE_M)
+    if motion is not None and near.size > 1:
+        along = near[tangents[near] @ motion > 0.0]
+        near = along if along.size else near
+    best, best_gap = -1, math.inf
+    for piece in np.split(near, np.flatnonzero(np.diff(near) > 1) + 1):
+        d_piece = dist[piece]
+        pick = int(piece[np.flatnonzero(d_piece <= d_piece.min() + _TIE_M)[-1]])
+        gap = abs(float(seg_s[pick]) - s_prev)
+        if gap <= best_gap + 1e-12:
+            best, best_gap = pick, gap
+    return best
+
+
 def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
-                     back_m: float = TRACK_BACK_M, forward_m: float = TRACK_FORWARD_M) -> PathProjection:
+                     back_m: float = TRACK_BACK_M, forward_m: float = TRACK_FORWARD_M,
+                     yaw: np.ndarray | None = None, path_yaw: np.ndarray | None = None,
+                     yaw_length_m: float = TRACK_YAW_LENGTH_M, times: np.ndarray | None = None,
+                     path_times: np.ndarray | None = None) -> PathProjection:
     """Progress along the path, searched in a window around the previous estimate.
 
     The first valid point is projected onto the first ``forward_m`` of the path (a run starts at
     the start of its path); each later one onto the segments whose s-range
     meets ``[s_prev - back_m, s_prev + forward_m]``, so a self-intersecting path does not make the
-    estimate jump to another branch. The cost per point does not grow with the path length
-    (besides a binary search).
+    estimate jump to another branch; where the window holds several runs of segments about as near
+    (within ``TRACK_TIE_M``: a reversal's return leg over its outward leg, a loop's end over its
+    start) the run the EE moves forward along (its displacement over ``TRACK_MOTION_SAMPLES``
+    samples, when at least ``TRACK_MOTION_M``) and, among those, the one nearest in s to the
+    previous estimate wins. With ``times`` and ``path_times`` only the segments begun by a point's
+    time count (``path_times[i] <= times[k]``): the robot cannot be on a part of the plan that did
+    not exist yet, such as a later leg over the same line. The cost per point does not grow
+    with the path length (besides a binary search). With ``yaw`` and ``path_yaw`` the projection is in
+    ``(x, y, z, yaw_length_m * yaw)``: a stretch of the path that rotates in place is progressed
+    through by rotating (each point's yaw is unwrapped against each segment's start).
 
     Args:
         points: (N, 3) positions [m]; NaN rows keep the previous estimate.
@@ -217,16 +268,33 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
         path_s: (M,) path parameter at the vertices [m], non-decreasing.
         back_m: Window behind the previous estimate [m of s].
         forward_m: Window ahead of the previous estimate [m of s].
+        yaw: (N,) yaw of the points [rad] (optional, with ``path_yaw``).
+        path_yaw: (M,) yaw at the vertices [rad], unwrapped.
+        yaw_length_m: The length one radian of yaw counts for [m].
+        times: (N,) times of the points [s] (optional, with ``path_times``).
+        path_times: (M,) time each vertex was appended to the plan [s], same clock.
 
     Returns:
-        The windowed projection (NaN before the first valid point).
+        The windowed projection (NaN before the first valid point); ``distance_m`` is the
+        position distance to the tracked point.
     """
     points = np.asarray(points, dtype=float)
     path = np.asarray(path, dtype=float)
     path_s = np.asarray(path_s, dtype=float)
+    use_yaw = yaw is not None and path_yaw is not None
+    if use_yaw:
+        yaw = np.asarray(yaw, dtype=float)
+        path_yaw = np.asarray(path_yaw, dtype=float)
+        yaw_start, yaw_delta = path_yaw[:-1], np.diff(path_yaw)
     n = points.shape[0]
     start, delta, length2 = _segments(path)
+    if use_yaw:
+        length2 = length2 + (yaw_length_m * yaw_delta) ** 2
     m = start.shape[0]
+    if times is not None and path_times is not None:  # segments begun by each point's time
+        begun = np.searchsorted(np.asarray(path_times, dtype=float), np.asarray(times, dtype=float), side="right")
+    else:
+        begun = np.full(n, m)
     distance = np.full(n, np.nan)
     segment = np.full(n, -1, dtype=int)
     fraction = np.zeros(n)
@@ -234,24 +302,51 @@ def track_along_path(points: np.ndarray, path: np.ndarray, path_s: np.ndarray,
     s_prev: float | None = None
     for k in range(n):
         p = points[k]
-        if not np.all(np.isfinite(p)):
+        if not np.all(np.isfinite(p)) or (use_yaw and not math.isfinite(float(yaw[k]))):
             if s_prev is not None:
                 s[k] = s_prev
             continue
         if s_prev is None:  # the run starts at the start of the path
             lo = 0
-            hi = min(max(int(np.searchsorted(path_s, path_s[0] + forward_m, side="right")), 1), m)
+            hi = min(max(int(np.searchsorted(path_s, path_s[0] + forward_m, side="right")), 1), m, int(begun[k]))
         else:
             lo = int(np.searchsorted(path_s, s_prev - back_m, side="left")) - 1
-            hi = int(np.searchsorted(path_s, s_prev + forward_m, side="right"))
+            hi = min(int(np.searchsorted(path_s, s_prev + forward_m, side="right")), int(begun[k]))
             lo = min(max(lo, 0), m - 1)
-            hi = min(max(hi, lo + 1), m)
-        dist, u, _ = _nearest_on_segments(p[None, :], start[lo:hi], delta[lo:hi], length2[lo:hi])
-        best = int(_pick_largest_tie(dist)[0])
+        lo = min(lo, max(hi - 1, 0))
+        hi = min(max(hi, lo + 1), m)
+        if use_yaw:
+            # 4-D segments (x, y, z, L yaw); the point's yaw unwrapped against each segment start
+            w = np.empty((hi - lo, 4))
+            w[:, :3] = p - start[lo:hi]
+            w[:, 3] = yaw_length_m * _wrap(yaw[k] - yaw_start[lo:hi])
+            d4 = np.empty((hi - lo, 4))
+            d4[:, :3] = delta[lo:hi]
+            d4[:, 3] = yaw_length_m * yaw_delta[lo:hi]
+        else:
+            w = p - start[lo:hi]
+            d4 = delta[lo:hi]
+        l2 = length2[lo:hi]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(l2 > 0.0, np.einsum("ij,ij->i", w, d4) / np.where(l2 > 0.0, l2, 1.0), 0.0)
+        u = np.clip(u, 0.0, 1.0)
+        diff = w - u[:, None] * d4
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        seg_s = path_s[lo:hi] + u * (path_s[lo + 1:hi + 1] - path_s[lo:hi])
+        motion = None
+        j = k - TRACK_MOTION_SAMPLES
+        if j >= 0 and np.all(np.isfinite(points[j])):
+            step = np.empty(d4.shape[1])
+            step[:3] = p - points[j]
+            if use_yaw:
+                step[3] = yaw_length_m * float(_wrap(yaw[k] - yaw[j])) if math.isfinite(float(yaw[j])) else 0.0
+            if float(np.linalg.norm(step)) >= TRACK_MOTION_M:
+                motion = step
+        best = _continuous_pick(dist, seg_s, path_s[0] if s_prev is None else s_prev, d4, motion)
         i = lo + best
-        distance[k] = dist[0, best]
+        fraction[k] = u[best]
+        distance[k] = float(np.linalg.norm(diff[best, :3]))
         segment[k] = i
-        fraction[k] = u[0, best]
         s[k] = path_s[i] + fraction[k] * (path_s[i + 1] - path_s[i])
         s_prev = float(s[k])
     return PathProjection(distance, segment, fraction, s)
@@ -266,8 +361,9 @@ class ErrorSeries:
         time_m: Distance of the measured EE position to the reference at the same time [m].
         yaw_contour_rad: EE yaw minus the yaw at the nearest path point, wrapped [rad].
         yaw_time_rad: EE yaw minus the reference yaw at the same time, wrapped [rad].
-        progress_s: Windowed progress along the path [m of s].
+        progress_s: Windowed progress along the path, in position and yaw [m of s].
         distance_to_end_m: Distance of the EE position to the path's end point [m].
+        yaw_to_end_rad: EE yaw minus the yaw at the path's end, wrapped [rad].
     """
 
     contour_m: np.ndarray
@@ -276,6 +372,7 @@ class ErrorSeries:
     yaw_time_rad: np.ndarray
     progress_s: np.ndarray
     distance_to_end_m: np.ndarray
+    yaw_to_end_rad: np.ndarray
 
 
 def _reference_yaw(log: RunLog) -> np.ndarray:
@@ -305,9 +402,10 @@ def error_series(log: RunLog) -> ErrorSeries:
     time_error = np.linalg.norm(ee - ref_at_t, axis=1)
     yaw_time = _wrap(ee_yaw - np.interp(log.t, log.ref_t, ref_yaw))
 
-    tracked = track_along_path(ee, ref, log.ref_s)
+    tracked = track_along_path(ee, ref, log.ref_s, yaw=ee_yaw, path_yaw=ref_yaw, times=log.t, path_times=log.ref_t)
     to_end = np.linalg.norm(ee - ref[-1], axis=1)
-    return ErrorSeries(projection.distance_m, time_error, yaw_contour, yaw_time, tracked.s, to_end)
+    yaw_to_end = _wrap(ee_yaw - ref_yaw[-1])
+    return ErrorSeries(projection.distance_m, time_error, yaw_contour, yaw_time, tracked.s, to_end, yaw_to_end)
 
 
 def motion_speeds(log: RunLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -405,7 +503,8 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         progress = float(np.clip((finite_progress[-1] - s0) / length, 0.0, 1.0))
     else:
         progress = None
-    done = (errors.distance_to_end_m <= COMPLETION_RADIUS_M) & (errors.progress_s >= s_end - COMPLETION_PROGRESS_SLACK_M)
+    done = ((errors.distance_to_end_m <= COMPLETION_RADIUS_M) & (np.abs(errors.yaw_to_end_rad) <= COMPLETION_YAW_RAD)
+            & (errors.progress_s >= s_end - COMPLETION_PROGRESS_SLACK_M))
     hits = np.flatnonzero(done)
     completion = float(t[hits[0]] - t[0]) if hits.size else None
 
@@ -430,6 +529,12 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         "final_path_progress": progress,
         "completion_time_s": completion,
     }
+
+
+def is_complete(metrics: dict[str, Any]) -> bool:
+    """Whether a run completed its path (``completion_time_s`` not null): only such runs enter
+    error ratios, since a robot that stalls early has small errors for nothing."""
+    return metrics.get("completion_time_s") is not None
 
 
 def write_metrics(metrics: dict[str, Any], path: Path | str) -> Path:
