@@ -203,9 +203,9 @@ def test_missing_estimate_brakes_within_the_acceleration_limits(model: WholeBody
     assert cmd.safe_stop and cmd.status == "no_estimate" and not np.any(previous)
 
 
-def test_rest_at_the_plan_end_is_exact_with_hysteresis(model: WholeBodyModel, plan: Plan) -> None:
-    """At the plan end a settled robot gets exactly zero; a small drift stays at rest, a larger
-    one is corrected; a growing plan leaves the rest."""
+def test_rest_at_the_plan_end_is_exact_and_stays(model: WholeBodyModel, plan: Plan) -> None:
+    """At the end of a stopped plan a settled robot gets exactly zero, and keeps it whatever it
+    drifts (no re-correction); a robot that cannot settle rests at the deadline all the same."""
     ctrl = make_controller("perceptive", model)
     end = len(plan) - 1
     s_end = plan.s_end
@@ -220,16 +220,22 @@ def test_rest_at_the_plan_end_is_exact_with_hysteresis(model: WholeBodyModel, pl
         cmd = at_end(np.zeros(7), k)
     assert cmd.status == "at_rest" and ctrl.resting
     assert cmd.v == 0.0 and cmd.omega == 0.0 and not np.any(cmd.qdot_arm)
-    small = np.zeros(7)
-    small[3] = 0.0005  # elbow: a fraction of a mm at the EE, inside the exit tolerance
-    cmd = at_end(small, 300)
-    assert cmd.status == "at_rest" and not np.any(cmd.qdot_arm)
     large = np.zeros(7)
-    large[3] = 0.03
+    large[3] = 0.03  # elbow: centimetres at the EE
     cmd = at_end(large, 301)
-    assert cmd.status == "end_of_plan" and np.any(cmd.qdot_arm)
-    with pytest.raises(ValueError):
-        ControllerConfig(rest_position_m=0.01, rest_exit_position_m=0.005)
+    assert cmd.status == "at_rest" and not np.any(cmd.qdot_arm)
+    # a robot that never settles (an offset the law keeps correcting) rests at the deadline
+    other = make_controller("perceptive", model)
+    statuses = []
+    for k in range(400):
+        row = plan.rows[end]
+        m = Measurement(t + 0.01 * k, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), row[SL_Q_ARM] + large)
+        statuses.append(other.step(plan, m, estimate(s_end, t + 0.01 * k), t + 0.01 * k, 0.01).status)
+    first_rest = statuses.index("at_rest")
+    stopped_at = ControllerConfig().rest_hold_s  # the plan end has stood still from k = 0
+    assert "end_of_plan" in statuses[:first_rest]
+    assert first_rest * 0.01 <= stopped_at + ControllerConfig().rest_deadline_s + 0.3
+    assert all(status == "at_rest" for status in statuses[first_rest:])
 
 
 def test_guarded_arm_makes_the_base_unstretch_it(model: WholeBodyModel, plan: Plan) -> None:

@@ -16,7 +16,8 @@ topic                         type                         use
 ``/mm/perceptive_reference``  std_msgs/Float64MultiArray   s*, s_b, s_a (labelled fields)
 ``/mm/ee_pose_desired``       geometry_msgs/PoseStamped    the controller's target
 ``/sim/status``               diagnostic_msgs/DiagnosticArray  ``base_blocked``/``arm_blocked``
-``/mm/status``                diagnostic_msgs/DiagnosticArray  the controller's ``s_ref`` (5 Hz)
+``/mm/controller/state``      std_msgs/Float64MultiArray   the controller's ``s_ref`` every cycle
+``/mm/status``                diagnostic_msgs/DiagnosticArray  its ``s_ref`` at 5 Hz (older bags)
 ============================  ===========================  =====================================
 
 Time base: the header stamps of ``/joint_states`` (sim time on the stand-in). Unstamped topics
@@ -78,6 +79,7 @@ EE_DESIRED_TOPIC = "/mm/ee_pose_desired"
 PLAN_TOPIC = "/mm/plan"
 SIM_STATUS_TOPIC = "/sim/status"
 CONTROLLER_STATUS_TOPIC = "/mm/status"
+CONTROLLER_STATE_TOPIC = "/mm/controller/state"
 CLOCK_TOPIC = "/clock"
 
 _PLAN_POSE_FIELDS = ("ee_x", "ee_y", "ee_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw")
@@ -303,6 +305,24 @@ _CONTROLLER_STATUS_NAME = "mm/coordination_controller"
 _WARN_LEVEL = 1  # diagnostic_msgs/DiagnosticStatus.WARN: the controller's zero safe state
 
 
+def _controller_state_s_ref(messages: list[_Message], clock: _Clock, t: np.ndarray,
+                            offsets: list[tuple[float, float]] | None = None) -> np.ndarray:
+    """Where the controller's reference stood, from ``/mm/controller/state`` (every cycle; zero-order
+    hold) on the joined path; NaN before the first and while the command is the zero safe state."""
+    times, rows = _labelled_rows(messages, clock)
+    if not rows:
+        return np.full(t.size, np.nan)
+    offset_of = dict(offsets or [])
+    values = []
+    for row in rows:
+        value = row.get("s_ref", math.nan)
+        if len(offset_of) > 1:
+            value += offset_of.get(row.get("plan_t0", math.nan), math.nan)
+        values.append(math.nan if row.get("safe_stop", 0.0) else value)
+    order = np.argsort(times, kind="stable")
+    return _zero_order_hold(times[order], np.asarray(values)[order], t)
+
+
 def _controller_s_ref(messages: list[_Message], clock: _Clock, t: np.ndarray,
                       offsets: list[tuple[float, float]] | None = None) -> np.ndarray:
     """Where the controller's reference stood (``s_ref`` of ``/mm/status``, zero-order hold) on
@@ -509,7 +529,7 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     bag = Path(bag_dir)
     topics = (JOINT_STATES_TOPIC, GROUND_TRUTH_TOPIC, ODOM_TOPIC, CMD_VEL_TOPIC, ARM_COMMAND_TOPIC,
               PERCEPTIVE_REFERENCE_TOPIC, EE_DESIRED_TOPIC, PLAN_TOPIC, SIM_STATUS_TOPIC, CONTROLLER_STATUS_TOPIC,
-              CLOCK_TOPIC)
+              CONTROLLER_STATE_TOPIC, CLOCK_TOPIC)
     messages, _ = _load_messages(bag, topics)
     arm_joints = tuple(robot_params().arm_joints)
 
@@ -538,7 +558,9 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
             cmd_base=_commands_base(messages.get(CMD_VEL_TOPIC, []), clock, t),
             cmd_arm=_commands_arm(messages.get(ARM_COMMAND_TOPIC, []), clock, t, arm_joints),
             s_star=perceptive["s_star"], s_b=perceptive["s_b"], s_a=perceptive["s_a"],
-            s_ref=_controller_s_ref(messages.get(CONTROLLER_STATUS_TOPIC, []), clock, t, offsets),
+            s_ref=(_controller_state_s_ref(messages[CONTROLLER_STATE_TOPIC], clock, t, offsets)
+                   if messages.get(CONTROLLER_STATE_TOPIC)
+                   else _controller_s_ref(messages.get(CONTROLLER_STATUS_TOPIC, []), clock, t, offsets)),
             blocked_intervals=tuple(_blocked_intervals(messages.get(SIM_STATUS_TOPIC, []), clock, float(t[-1]))),
             scenario=scenario if scenario is not None else str(info.get("scenario", bag.name)),
             method=method if method is not None else str(info.get("method", "")),

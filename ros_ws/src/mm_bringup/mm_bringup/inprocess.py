@@ -342,6 +342,8 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
             if out is not None:
                 backend.set_base_velocity(float(out.command.v), float(out.command.omega))
                 backend.set_arm_velocities(out.command.qdot_arm)
+                if out.fault and plan is not None:  # the controller's state message, as motion_plan takes it
+                    planning.on_fault(plan_id(plan))
         # record (at the state instants)
         if published:
             assert state is not None

@@ -64,7 +64,9 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     "/mm/ee_pose_desired",
     "/mm/ee_pose_measured",
     "/mm/status",
+    "/mm/controller/state",
     "/mm/teleop/status",
+    "/mm/teleop/active",
     "/sim/status",
     "/diagnostics",
 )

@@ -160,9 +160,12 @@ class ControllerConfig:
         rest_base_speed: ... the measured base speed (v [m/s], omega [rad/s]) at most this (a
             coasting base would carry the EE off while the arm is held) ...
         rest_position_m, rest_angle_rad: ... and the EE is this close to the plan's end pose; the
-            command is then exactly zero.
-        rest_exit_position_m, rest_exit_angle_rad: A resting robot whose EE drifts farther than
-            this from the end pose is corrected again (hysteresis against chatter).
+            command is then exactly zero, and stays so until the plan moves again: a rest that
+            re-corrects a drift every few seconds is no rest (the operator corrects it).
+        rest_deadline_s: This long after the plan stopped (its end stood still and the reference
+            reached it) the robot rests wherever it is [s]: a heavy base still settling on its lag
+            must not keep the commands alive (every command is exactly zero 2 s after a stop,
+            docs/safety.md); until then the arm holds the EE while the base coasts to rest.
         rest_hold_s: The plan end must have stood still this long before the robot may rest or the
             base settle: a reference that merely catches up with a slowly growing plan is not a stop.
         base_settle_m, base_settle_rad: ``perceptive`` with base pose tracking: at the plan end a
@@ -190,8 +193,7 @@ class ControllerConfig:
     rest_base_speed: float = 0.002
     rest_position_m: float = 0.0003
     rest_angle_rad: float = 0.002
-    rest_exit_position_m: float = 0.001
-    rest_exit_angle_rad: float = 0.005
+    rest_deadline_s: float = 1.6
     rest_hold_s: float = 0.5
     base_settle_m: float = 0.15
     base_settle_rad: float = 0.2
@@ -211,6 +213,7 @@ class ControllerConfig:
             "rest_position_m",
             "rest_angle_rad",
             "rest_hold_s",
+            "rest_deadline_s",
             "base_settle_m",
             "base_settle_rad",
         ):
@@ -221,8 +224,6 @@ class ControllerConfig:
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
         if self.lead_ramp_s > self.lead_max_s:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
-        if self.rest_exit_position_m < self.rest_position_m or self.rest_exit_angle_rad < self.rest_angle_rad:
-            raise ValueError("the rest exit tolerances must not be tighter than the rest entry tolerances")
         if self.nullspace_every < 1:
             raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
 
@@ -306,15 +307,22 @@ class Controller:
         """Forget the previous command (acceleration limiter) and any reference state."""
         self._u_prev = np.zeros(self.model.n_u)
         self._resting = False
+        self._t_stopped: float | None = None  # since when the plan stands stopped [s]
+        self._t_at_end: float | None = None  # since when the reference stands at the plan's end [s]
         self._plan_end_seen = math.nan
         self._t_plan_end_changed = -math.inf
 
-    def _plan_stopped(self, plan: Plan, t_now: float) -> bool:
-        """The plan's end has not moved for ``rest_hold_s`` (the operator stopped commanding)."""
+    def _plan_stopped(self, plan: Plan, t_now: float, at_end: bool) -> bool:
+        """The reference is at the plan's end, and the end has not moved for ``rest_hold_s`` (the
+        operator stopped commanding)."""
         if plan.s_end != self._plan_end_seen:
             self._plan_end_seen = plan.s_end
             self._t_plan_end_changed = t_now
-        return t_now - self._t_plan_end_changed >= self.config.rest_hold_s
+        if not at_end:
+            self._t_at_end = None
+        elif self._t_at_end is None:
+            self._t_at_end = t_now
+        return at_end and t_now - self._t_plan_end_changed >= self.config.rest_hold_s
 
     def arm_guarded(self, guarded: bool) -> None:
         """The singularity guard slowed or halted the arm in the last cycle (see the perceptive laws;
@@ -355,17 +363,21 @@ class Controller:
         v, omega = self._base_twist(*u[:2].tolist())
         return Command(v, omega, u[:2], u[2:], p_ee, quat_ee, s_ref, status, saturated, limited, False)
 
+    def zero(self, status: str, s_ref: float = 0.0) -> Command:
+        """The zero safe state now (the limiter continues from zero)."""
+        return self._zero(status, s_ref)
+
     def _zero(self, status: str, s_ref: float = 0.0) -> Command:
         self._u_prev = np.zeros(self.model.n_u)
         zero3 = np.zeros(3)
         return Command(0.0, 0.0, np.zeros(2), np.zeros(7), zero3, np.array([0.0, 0.0, 0.0, 1.0]), s_ref, status, False, False, True)
 
-    def _brake(self, status: str, s_ref: float, dt: float) -> Command:
+    def brake(self, status: str, s_ref: float, dt: float) -> Command:
         """A controlled stop: ramp the previous command to zero within the acceleration limits.
 
         For a missing s* while the robot is measured (perceptive_reference restarting, a new plan
-        not yet estimated): the robot is known, so a heavy base is not stepped to zero. Once the
-        previous command is zero this is the zero safe state.
+        not yet estimated), and for a supervisor's fault: the robot is known, so a heavy base is not
+        stepped to zero. Once the previous command is zero this is the zero safe state.
         """
         if not (self.config.acceleration_limits and np.any(self._u_prev) and math.isfinite(dt) and dt > 0.0):
             return self._zero(status, s_ref)
@@ -376,20 +388,29 @@ class Controller:
         return self._command(u, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), s_ref, "braking: " + status,
                              False, True)
 
-    def _rest(self, u: np.ndarray, point: PlanPoint, pose: pin.SE3, base_velocity: np.ndarray) -> tuple[np.ndarray, str]:
-        """At the plan end: exactly zero once the robot has settled, so that a real drive with a
-        deadband neither creeps nor hums; corrected again if the EE drifts off (hysteresis)."""
+    def _moving(self) -> None:
+        """The plan is not stopped: no rest."""
+        self._resting = False
+        self._t_stopped = None
+
+    def _rest(self, u: np.ndarray, point: PlanPoint, pose: pin.SE3, base_velocity: np.ndarray,
+              t_now: float) -> tuple[np.ndarray, str]:
+        """At the end of a stopped plan: exactly zero once the robot has settled (so that a real drive
+        with a deadband neither creeps nor hums) or once the plan has stood stopped for
+        ``rest_deadline_s``; then zero until the plan moves again."""
         cfg = self.config
-        err = self._pose_error(point, pose.translation, pose.rotation)
-        e_p = math.sqrt(float(err[:3] @ err[:3]))
-        e_r = math.sqrt(float(err[3:] @ err[3:]))
-        if self._resting:
-            self._resting = e_p <= cfg.rest_exit_position_m and e_r <= cfg.rest_exit_angle_rad
-        else:
+        if self._t_stopped is None:  # the stop began when the end stood still and the reference was there
+            self._t_stopped = max(self._t_plan_end_changed,
+                                  self._t_at_end if self._t_at_end is not None else t_now)
+        if not self._resting:
+            err = self._pose_error(point, pose.translation, pose.rotation)
+            e_p = math.sqrt(float(err[:3] @ err[:3]))
+            e_r = math.sqrt(float(err[3:] @ err[3:]))
             v, omega = self._base_twist(*u[:2].tolist())
             speed = max(abs(v), abs(omega), float(np.abs(u[2:]).max()))
-            self._resting = (speed <= cfg.rest_speed and float(np.abs(base_velocity).max()) <= cfg.rest_base_speed
-                             and e_p <= cfg.rest_position_m and e_r <= cfg.rest_angle_rad)
+            self._resting = (t_now - self._t_stopped >= cfg.rest_deadline_s
+                             or (speed <= cfg.rest_speed and float(np.abs(base_velocity).max()) <= cfg.rest_base_speed
+                                 and e_p <= cfg.rest_position_m and e_r <= cfg.rest_angle_rad))
         if self._resting:
             return np.zeros_like(u), "at_rest"
         return u, "end_of_plan"
@@ -514,7 +535,7 @@ class TraditionalController(Controller):
         pose = kin.pose_ee_in_world
         twist = point.twist_ee_in_world + self.config.gain_ee_per_s * self._pose_error(point, pose.translation, pose.rotation)
         at_end = t_now > plan.t_end + dt
-        stopped = self._plan_stopped(plan, t_now) and at_end
+        stopped = self._plan_stopped(plan, t_now, at_end)
         if stopped:
             self._u0[:] = 0.0  # at the end of a stopped plan the secondary objective rests too
         elif self._steps % self.config.nullspace_every == 0:
@@ -522,9 +543,9 @@ class TraditionalController(Controller):
         self._steps += 1
         u = self._resolver.solve(kin.jacobian_m, twist, self._u0)
         if stopped:
-            u, status = self._rest(u, point, pose, measurement.base_velocity)
+            u, status = self._rest(u, point, pose, measurement.base_velocity, t_now)
         else:
-            self._resting = False
+            self._moving()
             status = "end_of_plan" if at_end else "tracking"
         return self._finish(u, point, point.s, status, dt)
 
@@ -620,7 +641,7 @@ class PerceptiveController(Controller):
         if len(plan) == 0:
             return self._zero("no_plan")
         if estimate is None or (estimate.t is not None and not (t_now - estimate.t <= cfg.estimate_timeout_s)):
-            return self._brake("no_estimate", self._s_ref or 0.0, dt)
+            return self.brake("no_estimate", self._s_ref or 0.0, dt)
         assert measurement is not None
         # One finiteness check for every input (a NaN or inf anywhere makes the sum non-finite).
         if not math.isfinite(float(measurement.base_pose.sum()) + float(measurement.q_arm.sum())
@@ -638,7 +659,7 @@ class PerceptiveController(Controller):
             status = "governed"
         else:
             status = "tracking"
-        stopped = self._plan_stopped(plan, t_now) and status == "end_of_plan"
+        stopped = self._plan_stopped(plan, t_now, status == "end_of_plan")
         i, alpha = plan._segment_near(s_ref, segment)  # s_ref moved by at most a segment or so
         point = PlanPoint(plan._interpolate(i, alpha, self._buf), i)
         row = point.row
@@ -734,9 +755,9 @@ class PerceptiveController(Controller):
             if peak > 1.0:
                 u[2:] /= peak
         if stopped:
-            u, status = self._rest(u, arm_point, pose, measurement.base_velocity)
+            u, status = self._rest(u, arm_point, pose, measurement.base_velocity, t_now)
         else:
-            self._resting = False
+            self._moving()
         return self._finish(u, arm_point, s_ref, status, dt)
 
 

@@ -13,7 +13,10 @@ does what the graph does. Per call, in order:
 5. the control law (:mod:`mm_coordination.control`);
 6. the guards after the law (:mod:`mm_coordination.safety`): arm motion toward a joint limit stops
    at a margin; arm motion that raises the arm Jacobian's condition number is slowed, then halted
-   (the base stays free).
+   (the base stays free);
+7. the supervisor (:mod:`mm_coordination.supervisor`), independent of the law: a robot that
+   leaves its plan (off the path, faster than the plan, moving after it stopped, a non-finite
+   command) is braked to zero with ``fault: <name>``, and the caller ends the plan.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from mm_coordination.model import WholeBodyModel
 from mm_coordination.perceptive import Estimate
 from mm_coordination.plan import Plan, plan_id, same_plan
 from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_number
+from mm_coordination.supervisor import Supervisor, SupervisorConfig
 
 __all__ = ["CycleOutput", "ControlCycle", "ControlCycleConfig", "GuardConfig", "PLAN_COPY_LAG_S"]
 
@@ -69,12 +73,14 @@ class ControlCycleConfig:
         method: ``traditional``, ``perceptive`` or ``perceptive_paper``.
         controller: Gains and limits of the law.
         guards: The guards after the law.
+        supervisor: The supervisor's bounds.
         period_s: The usual cycle period [s] (the first cycle's, and the start of its estimate).
     """
 
     method: str = "perceptive"
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     guards: GuardConfig = field(default_factory=GuardConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     period_s: float = 0.01
 
     def __post_init__(self) -> None:
@@ -92,6 +98,7 @@ class CycleOutput(NamedTuple):
         limit_joints: Indices of arm joints the joint-limit guard stopped.
         singularity: ``"ok"``, ``"slowing"`` or ``"halted"``.
         condition: Arm Jacobian condition number at the measured joints [-] (NaN if not computed).
+        fault: The supervisor's fault on this plan (``""`` for none): the plan must end.
     """
 
     command: Command
@@ -100,6 +107,7 @@ class CycleOutput(NamedTuple):
     limit_joints: tuple[int, ...]
     singularity: str
     condition: float
+    fault: str = ""
 
 
 def _same_name(a: float, b: float) -> bool:
@@ -122,6 +130,7 @@ class ControlCycle:
         self.limit_guard = JointLimitGuard(params.arm_limits.lower, params.arm_limits.upper,
                                            guards.joint_limit_margin_rad, guards.joint_limit_braking_s)
         self.singularity_guard = SingularityGuard(guards.singularity_cond_slow, guards.singularity_cond_halt)
+        self.supervisor = Supervisor(model, self.config.supervisor)
         self.start_over()
 
     @property
@@ -131,6 +140,8 @@ class ControlCycle:
     def start_over(self) -> None:
         """As at start-up: a fresh law (limiter at rest), no plan, no anchor, no cycle yet."""
         self.controller: Controller = make_controller(self.config.method, self.model, self.config.controller)
+        self.supervisor.new_plan()
+        self._u_sent = np.zeros(self.model.n_u)
         self._plan_name = math.nan
         self._d_offset: float | None = None
         self.t_last: float | None = None
@@ -139,7 +150,8 @@ class ControlCycle:
 
     def hold_still(self) -> None:
         """Zeros went out instead of a cycle's command (a watchdog): the limiter continues from them."""
-        self.controller.sent(np.zeros(self.model.n_u))
+        self._u_sent = np.zeros(self.model.n_u)
+        self.controller.sent(self._u_sent)
 
     def _gate(self, plan: Plan, estimate: Estimate | None, estimate_plan: float) -> Estimate | None:
         if self.config.method == "traditional" or estimate is None:
@@ -173,6 +185,7 @@ class ControlCycle:
         if not _same_name(name, self._plan_name):
             self._plan_name = name
             self.controller.new_plan()
+            self.supervisor.new_plan()
             self._d_offset = None
         estimate = self._gate(plan, estimate, estimate_plan)
         if measurement is not None:
@@ -186,7 +199,17 @@ class ControlCycle:
         singularity, condition = "ok", math.nan
         if measurement is not None and not command.safe_stop:
             command, limit_joints, singularity, condition = self._guard(command, measurement)
-        self.last = CycleOutput(command, dt, estimate, limit_joints, singularity, condition)
+        fault = self.supervisor.fault
+        if not fault and measurement is not None and not command.safe_stop:
+            fault = self.supervisor.check(plan, measurement, command, t_now)
+        if fault:  # the last line: stop, say why; the caller ends the plan
+            status = f"fault: {fault}"
+            self.controller.sent(self._u_sent)  # brake from what went out, not from the law's wish
+            command = (self.controller.zero(status, command.s_ref) if fault == "moves_after_stop"
+                       else self.controller.brake(status, command.s_ref, dt))
+        self._u_sent = np.concatenate([np.asarray(command.u_wheels, dtype=float),
+                                       np.asarray(command.qdot_arm, dtype=float)])
+        self.last = CycleOutput(command, dt, estimate, limit_joints, singularity, condition, fault)
         return self.last
 
     def _guard(self, command: Command, measurement: Measurement) -> tuple[Command, tuple[int, ...], str, float]:

@@ -44,8 +44,10 @@ __all__ = [
     "REASONS",
     "Estimate",
     "EstimatorConfig",
+    "Match",
     "SStarEstimator",
     "TravelledDistance",
+    "match_ahead",
     "travelled_distance_increment",
 ]
 
@@ -95,6 +97,20 @@ class TravelledDistance:
         """Add ``v dt`` (forward speed [m/s] over dt [s]); returns d [m]."""
         self.d += float(v_mps) * float(dt)
         return self.d
+
+
+class Match(NamedTuple):
+    """Where a measurement fits along a plan (see :func:`match_ahead`).
+
+    Attributes:
+        s_best: s of the best match [m of s].
+        s_band: Largest s within the tolerance of the best match [m of s] (>= s_best).
+        cost: The best match's weighted squared distance [m^2].
+    """
+
+    s_best: float
+    s_band: float
+    cost: float
 
 
 class Estimate(NamedTuple):
@@ -184,6 +200,63 @@ class EstimatorConfig:
             raise ValueError(f"max_window_samples must be >= 2, got {self.max_window_samples}")
 
 
+def match_ahead(plan: Plan, cols: slice, feature: list[float] | np.ndarray, weights: tuple[float, ...],
+                s_seed: float, *, window_s: float, max_samples: int, ambiguity_m: float, tolerance_m: float,
+                quat: bool) -> Match:
+    """Where a measured feature fits along the plan, at or ahead of ``s_seed``.
+
+    The feature is a point of R^k compared with the plan rows' ``cols`` under the diagonal
+    ``weights``; with ``quat`` its last four values are a quaternion, sign-aligned to the plan's.
+    Every plan segment in the window ``[s_seed, s_seed + window_s]`` (at most ``max_samples``) is
+    matched at once, by projection (trap 3), forwards only: progress along a plan never runs back
+    (trap 4). The best match is the first basin, in s, whose cost comes within ``ambiguity_m`` of
+    the window's best: where the path doubles back on itself (an operator reversal) both legs fit
+    and the nearer one in s is the one being driven, while a subsystem that cut a sharp corner of
+    its path is found past the corner, not held at it. Then, from the best match, forwards while
+    the match stays within ``tolerance_m`` of it (trap 2). Seed the next search with the best
+    match, not with the band's end, so the band never creeps forward from one update to the next;
+    the window bounds the cost of a search whatever the plan length (trap 1).
+    """
+    n = plan._n
+    s_all = plan._s
+    f = np.array(feature, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    if n == 1:
+        s0 = float(s_all[0])
+        r = f - plan._rows[0, cols]
+        return Match(s0, s0, float((r * r) @ w))
+    s_view = s_all[:n]
+    j0 = min(max(int(s_view.searchsorted(s_seed, side="right")) - 1, 0), n - 2)
+    j1 = int(s_view.searchsorted(s_seed + window_s, side="right"))
+    j1 = min(max(j1, j0 + 1), j0 + max_samples, n - 1)  # segments j0 .. j1 - 1
+    pts = plan._rows[j0 : j1 + 1, cols]
+    if quat and float(f[3:7] @ pts[0, 3:7]) < 0.0:
+        f[3:7] = -f[3:7]
+    a = pts[:-1]
+    d = pts[1:] - a
+    r = f - a
+    dd = (d * d) @ w
+    num = (d * r) @ w
+    rr = (r * r) @ w
+    flat = dd <= 1e-18
+    alpha = np.where(flat, 1.0, np.clip(num / np.where(flat, 1.0, dd), 0.0, 1.0))
+    cost = rr - alpha * (2.0 * num - alpha * dd)
+    # the first basin within the ambiguity of the best: its first segment, then down its slope
+    c_min = float(cost.min())
+    k = int(np.argmax(cost <= c_min + ambiguity_m * ambiguity_m + 1e-12))
+    m = cost.size
+    while k + 1 < m and cost[k + 1] < cost[k] - 1e-9 * cost[k]:
+        k += 1
+    best_c = float(cost[k])
+    s_seg = s_view[j0 : j1 + 1]
+    s_best = float(s_seg[k] + alpha[k] * (s_seg[k + 1] - s_seg[k]))
+    # from it, forwards while the match stays within the tolerance: the largest such s wins
+    within = cost[k:] <= best_c + tolerance_m * tolerance_m + 1e-9 * best_c
+    band = k + (int(np.argmin(within)) - 1 if not within.all() else within.size - 1)
+    s_band = float(s_seg[band] + alpha[band] * (s_seg[band + 1] - s_seg[band]))
+    return Match(s_best, max(s_band, s_best), best_c)
+
+
 class SStarEstimator:
     """Perceptive reference estimator (eq. 15) over a growing :class:`Plan`.
 
@@ -231,60 +304,11 @@ class SStarEstimator:
         self, cols: slice, feature: list[float], weights: tuple[float, ...], s_seed: float, quat: bool,
         tolerance: float,
     ) -> tuple[float, float, float]:
-        """The match at or ahead of ``s_seed``: (s of the best match, largest s within ``tolerance``
-        [m] of it, the best match's cost).
-
-        Every plan segment in the window ``[s_seed, s_seed + window_ahead_s]`` (at most
-        ``max_window_samples``) is matched at once, by projection (trap 3), forwards only:
-        progress along a plan never runs back (trap 4, for each subsystem). The best match is the
-        first basin, in s, whose cost comes within ``ambiguity_m`` of the window's best: where the
-        path doubles back on itself (an operator reversal) both branches fit the measurement and
-        the nearer one in s is the one being driven, while a subsystem that cut a sharp corner of
-        its path is found past the corner, not held at it. Then, from the best match, forwards while
-        the match stays within ``tolerance`` of it (trap 2). The caller seeds the next search with
-        the best match, not with the band's end, so the band never creeps forward from one update to
-        the next; the window bounds the cost of a search whatever the plan length (trap 1).
-        """
-        plan = self.plan
-        n = plan._n
-        s_all = plan._s
         cfg = self.config
-        f = np.asarray(feature, dtype=float)
-        w = np.asarray(weights, dtype=float)
-        if n == 1:
-            s0 = float(s_all[0])
-            r = f - plan._rows[0, cols]
-            return s0, s0, float((r * r) @ w)
-        s_view = s_all[:n]
-        j0 = min(max(int(s_view.searchsorted(s_seed, side="right")) - 1, 0), n - 2)
-        j1 = int(s_view.searchsorted(s_seed + cfg.window_ahead_s, side="right"))
-        j1 = min(max(j1, j0 + 1), j0 + cfg.max_window_samples, n - 1)  # segments j0 .. j1 - 1
-        pts = plan._rows[j0 : j1 + 1, cols]
-        if quat and float(f[3:7] @ pts[0, 3:7]) < 0.0:
-            f[3:7] = -f[3:7]
-        a = pts[:-1]
-        d = pts[1:] - a
-        r = f - a
-        dd = (d * d) @ w
-        num = (d * r) @ w
-        rr = (r * r) @ w
-        flat = dd <= 1e-18
-        alpha = np.where(flat, 1.0, np.clip(num / np.where(flat, 1.0, dd), 0.0, 1.0))
-        cost = rr - alpha * (2.0 * num - alpha * dd)
-        # the first basin within the ambiguity of the best: its first segment, then down its slope
-        c_min = float(cost.min())
-        k = int(np.argmax(cost <= c_min + cfg.ambiguity_m * cfg.ambiguity_m + 1e-12))
-        m = cost.size
-        while k + 1 < m and cost[k + 1] < cost[k] - 1e-9 * cost[k]:
-            k += 1
-        best_c = float(cost[k])
-        s_seg = s_view[j0 : j1 + 1]
-        s_best = float(s_seg[k] + alpha[k] * (s_seg[k + 1] - s_seg[k]))
-        # from it, forwards while the match stays within the tolerance: the largest such s wins
-        within = cost[k:] <= best_c + tolerance * tolerance + 1e-9 * best_c
-        band = k + (int(np.argmin(within)) - 1 if not within.all() else within.size - 1)
-        s_band = float(s_seg[band] + alpha[band] * (s_seg[band + 1] - s_seg[band]))
-        return s_best, max(s_band, s_best), best_c
+        match = match_ahead(self.plan, cols, feature, weights, s_seed, window_s=cfg.window_ahead_s,
+                            max_samples=cfg.max_window_samples, ambiguity_m=cfg.ambiguity_m,
+                            tolerance_m=tolerance, quat=quat)
+        return match.s_best, match.s_band, match.cost
 
     def _farthest_within(self, cols: slice, feature: list[float], weights: tuple[float, ...], s_from: float,
                          tolerance: float) -> float:

@@ -138,6 +138,14 @@ class PlanningCycle:
         if gen is not None and self.config.limit_backlog and same_plan(gen.plan, plan_name):
             gen.set_progress(s_star)
 
+    def on_fault(self, plan_name: float) -> str:
+        """The controller's supervisor faulted on the plan named ``plan_name``: if that is the plan
+        held, it ends (the next tick begins one at the robot). Returns a log line ('' if none)."""
+        gen = self.generator
+        if gen is None or not same_plan(gen.plan, plan_name):
+            return ""
+        return "the controller's supervisor stopped the robot: " + self.end_plan()
+
     def world_twist(self, t: float) -> np.ndarray:
         """The operator twist to push at ``t`` [s], world-aligned; zero when stale."""
         if self._t_twist is None or t - self._t_twist > self.config.twist_timeout_s:

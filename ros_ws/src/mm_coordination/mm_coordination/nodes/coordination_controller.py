@@ -43,6 +43,7 @@ from mm_coordination.nodes.convert import (
     joint_velocity_msg,
     pose_msg,
     table_from_msg,
+    table_msg,
 )
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
@@ -51,6 +52,12 @@ from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
 from mm_coordination.plan import Plan, plan_id
 from mm_coordination.safety import warn_discovery
+from mm_coordination.supervisor import FAULTS
+
+#: Every cycle: where the reference stood, on which plan, and the supervisor's fault (0 = none,
+#: k = FAULTS[k - 1]); motion_plan ends a plan its fault names.
+STATE_TOPIC = "/mm/controller/state"
+STATE_FIELDS = ("stamp", "s_ref", "plan_t0", "fault", "safe_stop")
 
 PARAMS = [
     ParamSpec("method", "perceptive", "control law", choices=CONTROL_METHODS, read_only=True),
@@ -126,6 +133,7 @@ class CoordinationControllerNode(Node):
         self.desired_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_desired", 10)
         self.measured_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_measured", 10)
         self.status_pub = self.create_publisher(DiagnosticArray, "/mm/status", 10)
+        self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, 10)
         self._subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
         self._subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
         self._subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
@@ -230,7 +238,13 @@ class CoordinationControllerNode(Node):
         self.cycles += 1
         if out.command.safe_stop:
             self.zero_cycles += 1
+        if out.fault:
+            self.get_logger().error(f"supervisor: {out.fault}: the robot brakes to zero and the plan ends",
+                                    throttle_duration_sec=1.0)
         self.publish_command(out.command, now, self.state.measurement())
+        fault = FAULTS.index(out.fault) + 1 if out.fault else 0
+        self.state_pub.publish(table_msg(STATE_FIELDS, np.array(
+            [[now, out.command.s_ref, plan_id(plan), fault, float(out.command.safe_stop)]])))
 
     # ---------------------------------------------------------------- output
     def publish_command(self, command: Command, now: float, measurement) -> None:

@@ -83,6 +83,7 @@ class MotionPlanNode(Node):
         self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
         self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
         self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_progress, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, "/mm/controller/state", self.on_controller_state, 10)
         self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
         self.create_timer(self.p["status_period_s"], self.publish_status)
 
@@ -139,6 +140,19 @@ class MotionPlanNode(Node):
         # Only progress along this plan bounds its backlog (after a restart of this node the old
         # plan's s* arrives until perceptive_reference has taken the new plan).
         self.planning.set_progress(s_star, plan_t0)
+
+    def on_controller_state(self, msg: Float64MultiArray) -> None:
+        try:
+            fields, rows, _ = table_from_msg(msg)
+            fault = float(rows[-1][fields.index("fault")])
+            plan_t0 = float(rows[-1][fields.index("plan_t0")])
+        except (MessageError, ValueError, IndexError) as error:
+            self.get_logger().error(f"controller state: {error}", throttle_duration_sec=1.0)
+            return
+        if fault > 0.0:
+            line = self.planning.on_fault(plan_t0)
+            if line:
+                self.get_logger().warning(line)
 
     def on_timer(self) -> None:
         now = self.now_s()
