@@ -32,7 +32,8 @@ The measured EE pose is the description's FK of (base pose, arm joints).
 
 Several plans (each operator stop, and each restart of motion_plan, begins a new one at the
 robot): the reference is their path joined, s continued from one to the next, each plan but the
-last cut just past the largest s* measured on it (the robot never drove the dropped rest); s*,
+last cut just past where the controller's reference got to on it (the robot was never driven
+along the dropped rest: s_ref of /mm/controller/state, or s* in older bags); s*,
 s_b and s_a are put on the joined path through the ``plan_t0`` of each estimate, and ``s_ref``
 (the controller status's, held; NaN while the status is WARN, the zero safe state) through the
 status's ``plan_t0``.
@@ -323,6 +324,15 @@ def _controller_state_s_ref(messages: list[_Message], clock: _Clock, t: np.ndarr
     return _zero_order_hold(times[order], np.asarray(values)[order], t)
 
 
+def _controller_fault(times: np.ndarray, rows: list[dict[str, float]], t: np.ndarray) -> np.ndarray:
+    """The supervisor's fault code of ``/mm/controller/state`` (zero-order hold; NaN without it)."""
+    if not rows:
+        return np.full(t.size, np.nan)
+    order = np.argsort(times, kind="stable")
+    values = np.array([row.get("fault", math.nan) for row in rows])
+    return _zero_order_hold(times[order], values[order], t)
+
+
 def _controller_s_ref(messages: list[_Message], clock: _Clock, t: np.ndarray,
                       offsets: list[tuple[float, float]] | None = None) -> np.ndarray:
     """Where the controller's reference stood (``s_ref`` of ``/mm/status``, zero-order hold) on
@@ -433,13 +443,16 @@ def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
     return table[:, 0], table[:, 1], table[:, 2:], offsets
 
 
-def _reached(rows: list[dict[str, float]]) -> dict[float, float]:
-    """The largest s* measured on each plan (rows of :func:`_labelled_rows`), by plan name."""
+def _reached(rows: list[dict[str, float]], field: str = "s_star") -> dict[float, float]:
+    """How far along each plan the run got, by plan name: the largest ``field`` of the rows of
+    :func:`_labelled_rows` (the controller's reference ``s_ref`` when recorded, else s*)."""
     out: dict[float, float] = {}
     for row in rows:
-        name, s_star = row.get("plan_t0", math.nan), row.get("s_star", math.nan)
-        if math.isfinite(name) and math.isfinite(s_star):
-            out[name] = max(out.get(name, -math.inf), s_star)
+        if row.get("safe_stop", 0.0):
+            continue
+        name, value = row.get("plan_t0", math.nan), row.get(field, math.nan)
+        if math.isfinite(name) and math.isfinite(value):
+            out[name] = max(out.get(name, -math.inf), value)
     return out
 
 
@@ -546,7 +559,9 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     fk = fk if fk is not None else _default_fk()
     ee = np.array([fk(base[k], q_arm[k]) for k in range(t.size)])
     ref_times, ref_rows = _labelled_rows(messages.get(PERCEPTIVE_REFERENCE_TOPIC, []), clock)
-    ref_s, ref_t, ref_pose, offsets = _plan(plan_msgs, bag, _reached(ref_rows))
+    state_times, state_rows = _labelled_rows(messages.get(CONTROLLER_STATE_TOPIC, []), clock)
+    reached = _reached(state_rows, "s_ref") if state_rows else _reached(ref_rows)
+    ref_s, ref_t, ref_pose, offsets = _plan(plan_msgs, bag, reached)
     perceptive = _perceptive(ref_times, ref_rows, t, offsets)
 
     info = read_run_info(bag)
@@ -561,6 +576,7 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
             s_ref=(_controller_state_s_ref(messages[CONTROLLER_STATE_TOPIC], clock, t, offsets)
                    if messages.get(CONTROLLER_STATE_TOPIC)
                    else _controller_s_ref(messages.get(CONTROLLER_STATUS_TOPIC, []), clock, t, offsets)),
+            fault=_controller_fault(state_times, state_rows, t),
             blocked_intervals=tuple(_blocked_intervals(messages.get(SIM_STATUS_TOPIC, []), clock, float(t[-1]))),
             scenario=scenario if scenario is not None else str(info.get("scenario", bag.name)),
             method=method if method is not None else str(info.get("method", "")),

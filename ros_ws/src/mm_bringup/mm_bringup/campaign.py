@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from mm_bringup.campaign_gen import DrawnScenario, GeneratorConfig, draw_scenarios, dump_scenario_yaml
 from mm_bringup.campaign_pool import PoolTask, ProgressBar, run_pool
@@ -102,7 +103,23 @@ def score_log(log: RunLog) -> dict[str, Any]:
         "after_stop_max_command": verdict.after_stop_max_command,
         "blocked_intervals": metrics["blocked_intervals"],
         "blocks_engaged": block_engagement(log),
+        "supervisor_faults": supervisor_faults(log),
     }
+
+
+def supervisor_faults(log: RunLog) -> list[str]:
+    """The faults the controller's supervisor raised during the run, in order (the last line of
+    safety stopped the robot: the laws needed it)."""
+    from mm_coordination.supervisor import FAULTS
+
+    codes = log.fault[np.isfinite(log.fault)].astype(int)
+    out: list[str] = []
+    previous = 0
+    for code in codes.tolist():
+        if code and code != previous:
+            out.append(FAULTS[code - 1])
+        previous = code
+    return out
 
 
 def _clean(value: Any) -> Any:
@@ -262,6 +279,7 @@ def run_campaign(n: int, seed: int, out: Path, jobs: int, runner: str = "inproce
                          "after_stop_max_command": record.get("after_stop_max_command"),
                          "blocked_intervals": record.get("blocked_intervals") or [],
                          "blocks_engaged": record.get("blocks_engaged") or [],
+                         "supervisor_faults": record.get("supervisor_faults") or [],
                          "error": record.get("error"),
                          "timing": record.get("timing")})
     cpu = sum((r["timing"] or {}).get("cpu_s", 0.0) for r in runs)
@@ -286,6 +304,17 @@ def run_campaign(n: int, seed: int, out: Path, jobs: int, runner: str = "inproce
 
 
 # --------------------------------------------------------------------------- CLI
+def _assignments(items: list[str]) -> tuple[tuple[str, Any], ...]:
+    """``NAME=VALUE`` items as (name, YAML value) pairs."""
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"expected NAME=VALUE, got {item!r}")
+        out.append((name.strip(), yaml.safe_load(value)))
+    return tuple(out)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``mm campaign``."""
     parser.add_argument("--n", type=int, required=True, help="number of scenarios to draw")
@@ -302,6 +331,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tail-s", type=float, default=default.tail_s,
                         help="still puck after the motion [s] (default: %(default)s)")
     parser.add_argument("--only", default="", help="comma-separated scenario indices to run (default: all)")
+    parser.add_argument("--controller", action="append", default=[], metavar="NAME=VALUE",
+                        help="coordination_controller parameter for every scenario (repeatable): a "
+                             "parameter study on the whole campaign")
+    parser.add_argument("--plan", action="append", default=[], metavar="NAME=VALUE",
+                        help="motion_plan parameter for every scenario (repeatable)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -320,7 +354,8 @@ def run(args: argparse.Namespace) -> int:
         print("mm campaign: --jobs must be >= 1", file=sys.stderr)
         return 2
     try:
-        config = GeneratorConfig(motion_s=tuple(args.motion_s), tail_s=args.tail_s)
+        config = GeneratorConfig(motion_s=tuple(args.motion_s), tail_s=args.tail_s,
+                                 controller=_assignments(args.controller), plan=_assignments(args.plan))
         only = tuple(int(i) for i in args.only.split(",") if i.strip()) or None
         if only is not None and not all(0 <= i < args.n for i in only):
             raise ValueError(f"--only indices must be in [0, {args.n - 1}], got {list(only)}")
@@ -336,7 +371,8 @@ def run(args: argparse.Namespace) -> int:
         ok = "—" if s["completion_ok_pct"] is None else f"{s['completion_ok_pct']:.0f} % of {s['completion_ok_over']}"
         ratio = "—" if s["ratio_median"] is None else f"{s['ratio_median']:.3g} / {s['ratio_p90']:.3g} over {s['ratio_over']}"
         print(f"mm campaign: {method:16s} runs {s['runs']}, crashed {s['crashed']}, incomplete {s['incomplete']}, "
-              f"deadlocks {s['deadlocks']}, with violations {s['violations']}, completion ok {ok}, "
+              f"deadlocks {s['deadlocks']}, with violations {s['violations']}, "
+              f"stopped by the supervisor {s['supervisor_faults']}, completion ok {ok}, "
               f"RMS contour ratio median / p90 {ratio}")
     t = campaign["timing"]
     print(f"mm campaign: {t['runs']} runs in {t['wall_s']:.0f} s wall on {t['jobs']} job(s): "

@@ -83,6 +83,9 @@ class GeneratorConfig:
             wall stops a forward-driving base at the event time).
         max_z_travel_m: Largest EE travel along z a line or a stop-and-go stream asks for [m]
             (the arm's reach; the base cannot lift).
+        controller: coordination_controller parameter overrides for every scenario (a parameter
+            study judged on the whole campaign), validated as a scenario's ``controller`` section.
+        plan: motion_plan parameter overrides for every scenario, likewise.
     """
 
     motion_s: tuple[float, float] = (8.0, 16.0)
@@ -91,6 +94,8 @@ class GeneratorConfig:
     base_start_delay_s: tuple[float, float] = (0.0, 0.8)
     base_wall_gap_m: float = 0.002
     max_z_travel_m: float = 0.25
+    controller: tuple[tuple[str, Any], ...] = ()
+    plan: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("motion_s", "base_lag_s", "base_start_delay_s"):
@@ -383,6 +388,8 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
         "initial": {"base_pose": [0.0, 0.0, _r(psi)], "arm_q": "home"},
         "sim": {"base_lag_s": _r(lag, 3), "base_start_delay_s": _r(dead_start, 3),
                 "base_wall_gap_m": cfg.base_wall_gap_m},
+        "plan": dict(cfg.plan),
+        "controller": dict(cfg.controller),
         "events": events,
     }}
     drawn = DrawnScenario(name, index, stream, event, mapping)

@@ -7,6 +7,8 @@ Definitions (docs/campaign.md); the *twin* of a run is the run of the same scena
   none) whose twin (not crashed) reached it.
 - ``incomplete``: runs (not crashed) that never completed their path (``completion_time_s`` null).
 - ``violations``: runs with at least one violated invariant (``violations_by_name``: per name).
+- ``supervisor_faults``: runs in which the controller's supervisor stopped the robot (the last line
+  of safety acted: the laws needed it; not a violation by itself).
 - ``completion_ok_pct``: of the runs whose twin completed (``completion_time_s`` not null), the
   percentage that completed within twin + the run's ``blocked_time_s`` + ``COMPLETION_SLACK_S``
   (a crashed or uncompleted run is not ok); over ``completion_ok_over`` runs.
@@ -140,6 +142,7 @@ def summarize(runs: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> dict
             "deadlocks": sum(is_deadlock(r, twin_of.get(r["scenario"])) for r in mine),
             "violations": sum(bool(r.get("violations")) for r in mine),
             "violations_by_name": by_name,
+            "supervisor_faults": sum(bool(r.get("supervisor_faults")) for r in mine),
             "completion_ok_pct": _pct(ok_hits, ok_over),
             "completion_ok_over": ok_over,
             "ratio_median": _quantile(ratios, 0.5),
@@ -205,15 +208,16 @@ def render_markdown(campaign: Mapping[str, Any]) -> str:
                   f"({_f(timing.get('runs_per_cpu_min'))} per CPU-minute of the runs).", ""]
     lines += ["## Summary", ""]
     header = ["method", "runs", "crashed", "incomplete", "deadlocks", "runs with violations",
-              "completion ok", "RMS contour ratio median / p90", "path length ratio median"]
+              "runs the supervisor stopped", "completion ok", "RMS contour ratio median / p90",
+              "path length ratio median"]
     rows = []
     for m in methods:
         s = summary[m]
         ok = "—" if s["completion_ok_pct"] is None else f"{s['completion_ok_pct']:.0f} % of {s['completion_ok_over']}"
         ratio = ("—" if s["ratio_median"] is None
                  else f"{s['ratio_median']:.3g} / {s['ratio_p90']:.3g} over {s['ratio_over']}")
-        rows.append([m, s["runs"], s["crashed"], s["incomplete"], s["deadlocks"], s["violations"], ok, ratio,
-                     _f(s["path_length_ratio_median"])])
+        rows.append([m, s["runs"], s["crashed"], s["incomplete"], s["deadlocks"], s["violations"],
+                     s.get("supervisor_faults", 0), ok, ratio, _f(s["path_length_ratio_median"])])
     lines += _table(header, rows)
     lines += ["Deadlocks count the runs below the progress mark whose traditional twin reached it; completion "
               "ok and the ratios are over the runs named beside them (the twin completed; both completed).", ""]

@@ -50,6 +50,7 @@ from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import Estimate, EstimatorConfig, TravelledDistance
 from mm_coordination.plan import SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
 from mm_coordination.planning import PlanningCycle
+from mm_coordination.supervisor import FAULTS
 from mm_coordination.teleop import TeleopFilter
 from mm_sim_bridge.backend import Backend, SimState
 from mm_sim_bridge.events import Event
@@ -203,6 +204,7 @@ class _Recorder:
     def __init__(self) -> None:
         self.rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca")}
         self.s_values: dict[str, list[float]] = {k: [] for k in ("ss", "sb", "sa", "sr")}
+        self.faults: list[float] = []
         self.s_plan: list[float] = []  # plan name of each sample's s values
         self.plans: list[tuple[float, Plan]] = []
         self.reached: dict[float, float] = {}
@@ -235,11 +237,14 @@ class _Recorder:
             values["ss"].append(estimate.s_star)
             values["sb"].append(estimate.s_b)
             values["sa"].append(estimate.s_a)
-            self.reached[plan_name] = max(self.reached.get(plan_name, -math.inf), estimate.s_star)
         else:
             for key in ("ss", "sb", "sa"):
                 values[key].append(math.nan)
-        values["sr"].append(float(command.s_ref) if command is not None and not command.safe_stop else math.nan)
+        s_ref = float(command.s_ref) if command is not None and not command.safe_stop else math.nan
+        values["sr"].append(s_ref)
+        self.faults.append(float(FAULTS.index(out.fault) + 1) if out is not None and out.fault else 0.0)
+        if math.isfinite(s_ref):  # a plan that another followed is cut where its reference got to
+            self.reached[plan_name] = max(self.reached.get(plan_name, -math.inf), s_ref)
         self.s_plan.append(plan_name)
 
     def log(self, scenario: Scenario, method: str) -> RunLog:
@@ -270,6 +275,7 @@ class _Recorder:
             s_b=s_arrays["sb"] if perceptive else nan,
             s_a=s_arrays["sa"] if perceptive else nan,
             s_ref=s_arrays["sr"],
+            fault=np.array(self.faults),
             blocked_intervals=scenario.blocked_intervals(),
             scenario=scenario.name,
             method=method,

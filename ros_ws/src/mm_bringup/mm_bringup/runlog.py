@@ -48,9 +48,10 @@ _SAMPLE_ARRAYS: dict[str, int | None] = {
     "s_b": None,
     "s_a": None,
     "s_ref": None,
+    "fault": None,
 }
 _REFERENCE_ARRAYS: dict[str, int | None] = {"ref_s": None, "ref_t": None, "ref_pose": 7}
-_OPTIONAL = ("ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a", "s_ref")
+_OPTIONAL = ("ee_pose_desired", "cmd_base", "cmd_arm", "s_star", "s_b", "s_a", "s_ref", "fault")
 
 
 class RunLogError(ValueError):
@@ -90,13 +91,13 @@ def join_plans(plans: Sequence[tuple[float, np.ndarray]], reached: Mapping[float
 
     Each operator stop (and each restart of the planner) begins a new plan at the robot, with s
     from 0. A run is scored against the path it was asked to follow: each plan that another
-    followed is cut just past the largest s* measured on it (the stop dropped the rest, which the
-    robot was never meant to drive), and the next one continues 1 µm further along s.
+    followed is cut just past where the run got to on it (the stop dropped the rest, which the
+    robot was never driven along), and the next one continues 1 µm further along s.
 
     Args:
         plans: ``(name, table)`` per plan in order; the name is the plan's ``plan_t0``, the
             table's first column is s [m] (the other columns are carried along).
-        reached: The largest s* measured on each plan, by name [m].
+        reached: How far the run got on each plan, by name (the controller's reference) [m].
 
     Returns:
         The joined table (s shifted) and ``(name, s offset [m])`` per plan.
@@ -149,6 +150,8 @@ class RunLog:
         s_a: (N,) arm progress estimate s_a [m]; NaN for the traditional method.
         s_ref: (N,) the path parameter the controller's reference stood at [m] (perceptive: the
             governed reference; traditional: the s of the time-indexed reference); NaN where unknown.
+        fault: (N,) the controller's supervisor fault: 0 none, k for ``supervisor.FAULTS[k - 1]``;
+            NaN where unknown.
         blocked_intervals: Times during which a subsystem was blocked.
         scenario: Scenario name (e.g. ``e1_straight_line_obstacle``).
         method: ``traditional``, ``perceptive`` or ``perceptive_paper``.
@@ -168,6 +171,7 @@ class RunLog:
     s_b: np.ndarray | None = None
     s_a: np.ndarray | None = None
     s_ref: np.ndarray | None = None
+    fault: np.ndarray | None = None
     blocked_intervals: tuple[BlockedInterval, ...] = field(default_factory=tuple)
     scenario: str = ""
     method: str = ""

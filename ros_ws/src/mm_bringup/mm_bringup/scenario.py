@@ -75,6 +75,7 @@ CONTROLLER_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "gain_base_per_s": (2.0, 0.1, 100.0),  # 1/s
     "lead_max_s": (0.03, 0.001, 10.0),  # m of s
     "lead_ramp_s": (0.01, 0.001, 10.0),  # m of s
+    "lead_arm_s": (0.015, 0.001, 10.0),  # m of s
     "measurement_timeout_s": (0.2, 0.01, 5.0),  # s
     "estimate_timeout_s": (0.2, 0.01, 5.0),  # s
     "status_period_s": (0.2, 0.02, 10.0),  # s (graph only)
@@ -427,6 +428,7 @@ class Scenario:
             gain_base_per_s=float(self.controller_value("gain_base_per_s")),
             lead_max_s=lead_max,
             lead_ramp_s=min(float(self.controller_value("lead_ramp_s")), lead_max),
+            lead_arm_s=float(self.controller_value("lead_arm_s")),
             measurement_timeout_s=float(self.controller_value("measurement_timeout_s")),
             estimate_timeout_s=float(self.controller_value("estimate_timeout_s")),
         )

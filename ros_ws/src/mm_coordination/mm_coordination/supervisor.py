@@ -1,7 +1,9 @@
 """The supervisor: the last line of safety, independent of the control laws (pure).
 
 Every control cycle, after the law and the guards, :class:`Supervisor` checks the invariants the
-campaign judges (docs/campaign.md), for every method alike:
+campaign judges (docs/campaign.md), for every method alike, with bounds inside the campaign's (a
+tube of 0.07 m and 0.2 rad against 0.10 m and 0.3 rad, a grace of 1.9 s against 2 s), so that a
+robot it stops is stopped before it breaks them:
 
 - ``non_finite_command``: a command with a NaN or an infinity;
 - ``off_path``: the measured EE farther than ``tube_position_m`` or ``tube_angle_rad`` from the
@@ -54,13 +56,13 @@ class SupervisorConfig:
         characteristic_length_m: L of the path metric (rotation weight) [m].
     """
 
-    tube_position_m: float = 0.10
-    tube_angle_rad: float = 0.3
+    tube_position_m: float = 0.07
+    tube_angle_rad: float = 0.2
     speed_margin_mps: float = 0.1
     turn_margin_radps: float = 0.3
     window_behind_s: float = 0.1
     window_ahead_s: float = 0.3
-    stop_grace_s: float = 2.0
+    stop_grace_s: float = 1.9
     end_tolerance_s: float = 1e-4
     characteristic_length_m: float = 0.3
 
