@@ -16,6 +16,11 @@ Definitions (docs/campaign.md); the *twin* of a run is the run of the same scena
   completed (``ratio_over`` of them); p90 by linear interpolation (numpy's default).
 - ``path_length_ratio_median``: the plan's path length over the twin's (not crashed): below 1 the
   plan took less of the operator's motion (a bounded backlog refuses input while the robot lags).
+- ``blocks``: the blocked intervals that engaged (the obstacle stopped something); of them
+  ``blocks_rest_ok_pct`` came to rest within ``BLOCK_REST_S``, ``blocks_growth_ok_pct`` kept the
+  EE contour error growth within ``BLOCK_GROWTH_M``, ``blocks_resume_ok_pct`` moved again within
+  ``BLOCK_RESUME_S`` of the removal (metrics.json's ``rest_latency_s``, ``error_growth_m``,
+  ``resume_latency_s``; a missing figure is not ok).
 
 A failing run (failure file) is a crashed run, a deadlock or a run with a violation; a completion
 miss is listed in the tables but is not a failure (its time varies between graph runs).
@@ -30,6 +35,13 @@ from typing import Any
 import numpy as np
 
 from mm_bringup.invariants import INVARIANTS
+
+#: Targets of a blocked interval: at rest within this [s] ...
+BLOCK_REST_S = 0.5
+#: ... the EE contour error grown by at most this [m] ...
+BLOCK_GROWTH_M = 0.002
+#: ... and moving again within this of the removal [s].
+BLOCK_RESUME_S = 0.3
 
 __all__ = [
     "BASELINE",
@@ -135,6 +147,13 @@ def summarize(runs: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> dict
             length = _ratio(r, twin, "path_length_s")
             if length is not None:
                 lengths.append(length)
+        blocks = [b for r in mine for b, engaged in zip(r.get("blocked_intervals") or [],
+                                                        r.get("blocks_engaged") or [])
+                  if engaged]
+        rest_ok = sum(b.get("rest_latency_s") is not None and b["rest_latency_s"] <= BLOCK_REST_S for b in blocks)
+        growth_ok = sum(b.get("error_growth_m") is not None and b["error_growth_m"] <= BLOCK_GROWTH_M for b in blocks)
+        resume_ok = sum(b.get("resume_latency_s") is not None and b["resume_latency_s"] <= BLOCK_RESUME_S
+                        for b in blocks)
         out[method] = {
             "runs": len(mine),
             "crashed": sum(_crashed(r) for r in mine),
@@ -149,6 +168,10 @@ def summarize(runs: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> dict
             "ratio_p90": _quantile(ratios, 0.9),
             "ratio_over": len(ratios),
             "path_length_ratio_median": _quantile(lengths, 0.5),
+            "blocks": len(blocks),
+            "blocks_rest_ok_pct": _pct(rest_ok, len(blocks)),
+            "blocks_growth_ok_pct": _pct(growth_ok, len(blocks)),
+            "blocks_resume_ok_pct": _pct(resume_ok, len(blocks)),
         }
     return out
 
@@ -221,6 +244,13 @@ def render_markdown(campaign: Mapping[str, Any]) -> str:
     lines += _table(header, rows)
     lines += ["Deadlocks count the runs below the progress mark whose traditional twin reached it; completion "
               "ok and the ratios are over the runs named beside them (the twin completed; both completed).", ""]
+    lines += ["### Blocked intervals that engaged", ""]
+    lines += _table(["method", "blocks", f"at rest ≤ {BLOCK_REST_S} s", f"EE growth ≤ {1000 * BLOCK_GROWTH_M:g} mm",
+                     f"resumed ≤ {BLOCK_RESUME_S} s"],
+                    [[m, summary[m].get("blocks", 0)] + [
+                        "—" if summary[m].get(k) is None else f"{summary[m][k]:.0f} %"
+                        for k in ("blocks_rest_ok_pct", "blocks_growth_ok_pct", "blocks_resume_ok_pct")]
+                     for m in methods])
     lines += ["### Violations by invariant (runs)", ""]
     lines += _table(["method", *INVARIANTS], [[m, *[summary[m]["violations_by_name"].get(n, 0) for n in INVARIANTS]]
                                               for m in methods])
