@@ -111,7 +111,7 @@ def ros_context():
 
 @pytest.fixture(scope="module")
 def sim_node(ros_context):
-    proc = start_node()
+    proc = start_node("status_rate_hz:=10.0")  # the checks wait for the stand-in's own reports
     probe = Probe()
     ok = probe.spin_until(lambda: len(probe.joint_states) > 5 and len(probe.clock) > 5)
     if not ok:
@@ -178,6 +178,62 @@ def _arm_js(names: list[str], velocities: list[float]) -> JointState:
     return msg
 
 
+def _stamp_s(msg: JointState | DiagnosticArray) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _held_command_moves_joint(probe: Probe, publish: Callable[[], None], joint: int, speed: float) -> None:
+    """While ``publish`` runs in the spin loop, some state shows ``joint`` at ``speed`` [rad/s].
+
+    Waited for, not read at a fixed time: this probe publishes from its spin loop, and on a loaded
+    machine a stall of it longer than the 0.1 s arm watchdog (33 ms of wall time at RTF 3) lets the
+    arm stop for a moment, so the newest state at a given time may show a pause of the probe, not
+    of the robot. A command the stand-in dropped never shows: then the status says whether it
+    arrived (arm_command_age_s) and what was rejected."""
+    t0 = probe.sim_time()
+
+    def moved() -> bool:
+        return _stamp_s(probe.joint_states[-1]) > t0 and abs(probe.arm_velocity(joint) - speed) < 0.05
+
+    probe.spin_until(lambda: moved() or probe.sim_time() > t0 + 2.0, every=publish)
+    assert moved(), (f"joint {joint + 1} at {probe.arm_velocity(joint):.3g} rad/s, not {speed}, after 2 s of sim "
+                   f"time of the command; stand-in status {_status_values(probe)}")
+
+
+def _arm_rests_after_its_watchdog(probe: Probe) -> None:
+    """Without commands, a state taken after the stand-in went 0.5 s of sim time without an arm
+    command (its own count, /sim/status) shows the arm at rest (0.1 s watchdog, 0.03 s lag)."""
+    n = len(probe.status)
+    assert probe.spin_until(lambda: len(probe.status) > n
+                            and float(_status_values(probe)["arm_command_age_s"]) >= 0.5, timeout_s=10.0), \
+        f"the stand-in still gets arm commands: {_status_values(probe)}"
+    t_quiet = _stamp_s(probe.status[-1])
+    assert probe.spin_until(lambda: _stamp_s(probe.joint_states[-1]) >= t_quiet, timeout_s=10.0)
+    assert max(abs(probe.arm_velocity(i)) for i in range(7)) < 0.02, probe.joint_states[-1].velocity
+
+
+def _status_values(probe: Probe) -> dict[str, str]:
+    return {kv.key: kv.value for kv in probe.status[-1].status[0].values} if probe.status else {}
+
+
+def _fresh_status(probe: Probe) -> dict[str, str]:
+    """The first /sim/status stamped after now (sim time), so it counts everything sent before."""
+    t = probe.sim_time()
+    assert probe.spin_until(lambda: bool(probe.status) and _stamp_s(probe.status[-1]) > t, timeout_s=10.0)
+    return _status_values(probe)
+
+
+def _rejected_while(probe: Probe, publish: Callable[[], None], holds: Callable[[], bool]) -> None:
+    """Publish a bad command until the stand-in reports more rejections than before it, then a
+    state taken after that report shows the robot holding (``holds``)."""
+    before = int(_fresh_status(probe)["rejected_commands"])
+    assert probe.spin_until(lambda: int(_status_values(probe)["rejected_commands"]) > before,
+                            timeout_s=10.0, every=publish), f"not rejected: {_status_values(probe)}"
+    t_rejected = _stamp_s(probe.status[-1])
+    assert probe.spin_until(lambda: _stamp_s(probe.joint_states[-1]) >= t_rejected, timeout_s=10.0, every=publish)
+    assert holds(), probe.joint_states[-1].velocity
+
+
 def test_bad_arm_commands_rejected_robot_holds(sim_node) -> None:
     probe = sim_node
     names = list(P.arm_joints)
@@ -187,28 +243,24 @@ def test_bad_arm_commands_rejected_robot_holds(sim_node) -> None:
         _arm_js(names, [0.5] * 6 + [math.nan]),  # NaN
         _arm_js(names, [0.5] * 5),  # velocity count mismatch
     ]
+    arm_holds = lambda: abs(probe.arm_velocity(0)) < 0.02  # noqa: E731
     for msg in bad:
-        probe.spin_sim(0.3, every=lambda m=msg: probe.arm_js.publish(m))
-        assert abs(probe.arm_velocity(0)) < 0.02, msg
+        _rejected_while(probe, lambda m=msg: probe.arm_js.publish(m), arm_holds)
     short = Float64MultiArray(data=[0.5] * 6)
-    probe.spin_sim(0.3, every=lambda: probe.arm_array.publish(short))
-    assert abs(probe.arm_velocity(0)) < 0.02
+    _rejected_while(probe, lambda: probe.arm_array.publish(short), arm_holds)
     inf = Float64MultiArray(data=[math.inf] + [0.0] * 6)
-    probe.spin_sim(0.3, every=lambda: probe.arm_array.publish(inf))
-    assert abs(probe.arm_velocity(0)) < 0.02
+    _rejected_while(probe, lambda: probe.arm_array.publish(inf), arm_holds)
     twist = Twist()
     twist.angular.z = math.nan
-    probe.spin_sim(0.5, every=lambda: probe.cmd_vel.publish(twist))
-    assert probe.wheel_speed() < 0.05
-    # a good command, in a shuffled name order, moves the arm; then the 0.1 s watchdog stops it
+    _rejected_while(probe, lambda: probe.cmd_vel.publish(twist), lambda: probe.wheel_speed() < 0.05)
+    # a good command after the bad ones, in a shuffled name order, moves the arm; then the 0.1 s
+    # watchdog stops it; and the same on the Float64MultiArray topic
     good = _arm_js(names[::-1], [0.0] * 6 + [0.3])
-    probe.spin_sim(0.5, every=lambda: probe.arm_js.publish(good))
-    assert probe.arm_velocity(0) == pytest.approx(0.3, abs=0.05)
-    probe.spin_sim(0.5)
-    assert abs(probe.arm_velocity(0)) < 0.02
+    _held_command_moves_joint(probe, lambda: probe.arm_js.publish(good), 0, 0.3)
+    _arm_rests_after_its_watchdog(probe)
     ok = Float64MultiArray(data=[0.0] * 6 + [0.3])
-    probe.spin_sim(0.5, every=lambda: probe.arm_array.publish(ok))
-    assert probe.arm_velocity(6) == pytest.approx(0.3, abs=0.05)
+    _held_command_moves_joint(probe, lambda: probe.arm_array.publish(ok), 6, 0.3)
+    _arm_rests_after_its_watchdog(probe)
 
 
 def _call(probe: Probe, name: str, value: bool) -> SetBool.Response:
