@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("mm_bringup.report", "side-by-side report of several runs"),
     "bench": ("mm_bringup.bench", "print the speed benchmarks as JSON"),
     "soak": ("mm_bringup.soak", "long run of the full graph with the recorder"),
+    "stress-suite": ("mm_bringup.stress_suite", "the whole test suite N times on a fresh clone, failures by test"),
 }
 
 
