@@ -1,6 +1,8 @@
 """The full simulated graph (stand-in + the four coordination nodes), driven by a Joy stream
-from the test: cases 18, 1, 2, 3, 4, 16, 24 and last the stand-in restart (16), sharing one graph
-(module scope).
+from a process of its own (tests/safety/steady_joy.py): cases 18, 1, 2, 3, 4, 16, 24 and the
+stand-in restart (16), sharing one graph (module scope) in any order. Each test sets up the
+operator input it needs; case 18's window before any Joy is taken by the fixture, and a restarted
+stand-in leaves a new world (sim time from 0) that the tests after it run in.
 
 Every time below is sim time (``/clock``); wall-time limits only guard against hangs. Figures
 (stop times, backlog, memory) are printed with ``-s`` and recorded in docs/safety.md.
@@ -13,7 +15,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import psutil
@@ -24,15 +28,16 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState, Joy  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from mm_bringup.graph_config import parse_graph_config  # noqa: E402
 from mm_bringup.launcher import Graph, default_config_path  # noqa: E402
-from mm_coordination.nodes.convert import table_from_msg  # noqa: E402
+from mm_coordination.nodes.convert import stamp_to_s, table_from_msg  # noqa: E402
 from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
 from tests.safety.conftest import Probe, node_env, status_values  # noqa: E402
+from tests.safety.steady_joy import SteadyJoy  # noqa: E402
 
 FORWARD = [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]  # EE along world y, half deflection
 AHEAD = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]  # EE along world x: the base must drive forward
@@ -62,72 +67,138 @@ def graph_config(tmp: Path, use_sim_time: bool = True):
     return parse_graph_config(data, tmp / ("graph_safety.yaml" if use_sim_time else "graph_wall_time.yaml"))
 
 
+class BaseCommand(NamedTuple):
+    """A /cmd_vel as numbers. The probe keeps numbers, not messages: a module's worth of message
+    objects made the garbage collector stop this process for up to 0.7 s on these 2 cores."""
+
+    v: float  # m/s
+    omega: float  # rad/s
+
+
+class ArmCommand(NamedTuple):
+    """An arm velocity command as numbers."""
+
+    stamp_s: float  # the controller's stamp, on its clock [s]
+    velocity: tuple[float, ...]  # rad/s, arm joint order
+
+
+class EeTwist(NamedTuple):
+    """A /mm/ee_twist_desired as numbers [m/s, rad/s]."""
+
+    vx: float
+    vy: float
+    vz: float
+    wx: float
+    wy: float
+    wz: float
+
+
+STATUS_KEPT = 100  # newest statuses a probe keeps per topic (the tests read the last ones)
+
+
 class GraphProbe(Probe):
+    """The test's node in the graph: what the nodes send, on the sim time it took it in, and the
+    operator's Joy from a SteadyJoy process (set ``axes``/``buttons``; ``axes = None`` is silence)."""
+
     def __init__(self) -> None:
         super().__init__("safety_graph_probe")
         n = self.node
         self.clock = 0.0
-        self.cmd: list[tuple[float, Twist]] = []
-        self.arm: list[tuple[float, JointState]] = []
-        self.twist: list[tuple[float, TwistStamped]] = []
-        self.plan_status: list[DiagnosticArray] = []
-        self.teleop_status: list[DiagnosticArray] = []
-        self.ctrl_status: list[DiagnosticArray] = []
+        self.cmd: list[tuple[float, BaseCommand]] = []
+        self.arm: list[tuple[float, ArmCommand]] = []
+        self.twist: list[tuple[float, EeTwist]] = []
+        self.plan_status: deque[DiagnosticArray] = deque(maxlen=STATUS_KEPT)
+        self.teleop_status: deque[DiagnosticArray] = deque(maxlen=STATUS_KEPT)
+        self.ctrl_status: deque[DiagnosticArray] = deque(maxlen=STATUS_KEPT)
         self.s_star: list[tuple[float, float, float]] = []  # (sim time, s*, plan_t0 of its plan)
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
-        n.create_subscription(Twist, "/cmd_vel", lambda m: self.cmd.append((self.clock, m)), 200)
-        n.create_subscription(JointState, "/arm/joint_velocity_command",
-                              lambda m: self.arm.append((self.clock, m)), 200)
-        n.create_subscription(TwistStamped, "/mm/ee_twist_desired", lambda m: self.twist.append((self.clock, m)), 100)
-        n.create_subscription(DiagnosticArray, "/mm/motion_plan/status", self.plan_status.append, 10)
-        n.create_subscription(DiagnosticArray, "/mm/teleop/status", self.teleop_status.append, 10)
-        n.create_subscription(DiagnosticArray, "/mm/status", self.ctrl_status.append, 10)
+        n.create_subscription(Twist, "/cmd_vel", self._on_cmd, 200)
+        n.create_subscription(JointState, "/arm/joint_velocity_command", self._on_arm, 200)
+        n.create_subscription(TwistStamped, "/mm/ee_twist_desired", self._on_twist, 100)
+        n.create_subscription(DiagnosticArray, "/mm/motion_plan/status", lambda m: self.plan_status.append(m), 10)
+        n.create_subscription(DiagnosticArray, "/mm/teleop/status", lambda m: self.teleop_status.append(m), 10)
+        n.create_subscription(DiagnosticArray, "/mm/status", lambda m: self.ctrl_status.append(m), 10)
         n.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self._on_ref, LATCHED_QOS)
-        self.joy = n.create_publisher(Joy, "/spacenav/joy", 10)
+        self.operator_stops: list[float] = []  # sim times /mm/teleop/active turned false
+        self._active = False
+        n.create_subscription(Bool, "/mm/teleop/active", self._on_active, 10)
+        self.joy = SteadyJoy()
         self.block = n.create_client(SetBool, "/sim/block_base")
-        self.axes: list[float] | None = None
-        self.buttons = HELD
+
+    @property
+    def axes(self) -> list[float] | None:
+        return self.joy.axes
+
+    @axes.setter
+    def axes(self, axes: list[float] | None) -> None:
+        self.joy.set(axes)
+
+    @property
+    def buttons(self) -> list[int]:
+        return self.joy.buttons
+
+    @buttons.setter
+    def buttons(self, buttons: list[int]) -> None:
+        self.joy.set(self.joy.axes, buttons)
 
     def _on_clock(self, msg: Clock) -> None:
         self.clock = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+    def _on_cmd(self, msg: Twist) -> None:
+        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z)))
+
+    def _on_arm(self, msg: JointState) -> None:
+        self.arm.append((self.clock, ArmCommand(stamp_to_s(msg.header.stamp), tuple(msg.velocity))))
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        lin, ang = msg.twist.linear, msg.twist.angular
+        self.twist.append((self.clock, EeTwist(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)))
+
+    def _on_active(self, msg: Bool) -> None:
+        if self._active and not msg.data:
+            self.operator_stops.append(self.clock)
+        self._active = msg.data
 
     def _on_ref(self, msg: Float64MultiArray) -> None:
         fields, rows, _ = table_from_msg(msg)
         row = rows[-1]
         self.s_star.append((self.clock, float(row[fields.index("s_star")]), float(row[fields.index("plan_t0")])))
 
-    def send_joy(self) -> None:
-        if self.axes is not None:
-            self.joy.publish(Joy(axes=[float(a) for a in self.axes], buttons=list(self.buttons)))
-
     def spin_sim(self, seconds: float, graph: Graph | None = None) -> None:
         end = self.clock + seconds
-
-        def every() -> None:
-            self.send_joy()
-            if graph is not None:
-                graph.poll()
-
+        every = graph.poll if graph is not None else None
         assert self.spin_until(lambda: self.clock >= end, 20.0 + 10.0 * seconds, every=every, period_s=0.02), \
             "sim time does not advance"
 
     def moving(self, since: float) -> bool:
         """Whether any base or arm command after sim time ``since`` is non-zero."""
-        return any(abs(m.linear.x) + abs(m.angular.z) > EPS for t, m in self.cmd if t >= since) or any(
-            max(map(abs, m.velocity), default=0.0) > EPS for t, m in self.arm if t >= since)
+        return any(_base(m) > EPS for t, m in self.cmd if t >= since) or any(
+            _arm(m) > EPS for t, m in self.arm if t >= since)
 
     def stop_time(self, since: float) -> tuple[float, float]:
         """Sim time after ``since`` from which base and arm commands stay zero [s] (inf if never)."""
         def last_nonzero(samples, mag):
             times = [t for t, m in samples if t >= since and mag(m) > EPS]
             return (max(times) - since) if times else 0.0
-        base = last_nonzero(self.cmd, lambda m: abs(m.linear.x) + abs(m.angular.z))
-        arm = last_nonzero(self.arm, lambda m: max(map(abs, m.velocity), default=0.0))
-        return base, arm
+        return last_nonzero(self.cmd, _base), last_nonzero(self.arm, _arm)
 
     def all_finite(self) -> bool:
-        return all(math.isfinite(m.linear.x) and math.isfinite(m.angular.z) for _, m in self.cmd) and all(
+        return all(math.isfinite(m.v) and math.isfinite(m.omega) for _, m in self.cmd) and all(
             all(math.isfinite(v) for v in m.velocity) for _, m in self.arm)
+
+    def close(self) -> None:
+        self.joy.close()
+        super().close()
+
+
+def _base(m: BaseCommand) -> float:
+    """Size of a base command [m/s + rad/s]."""
+    return abs(m.v) + abs(m.omega)
+
+
+def _arm(m: ArmCommand) -> float:
+    """Size of an arm command: its largest joint speed [rad/s]."""
+    return max(map(abs, m.velocity), default=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +210,9 @@ def graph(tmp_path_factory):
     try:
         g.wait_ready(60.0)
         assert probe.spin_until(lambda: probe.clock > 0.5 and len(probe.cmd) > 5, 60.0), "no /cmd_vel"
+        # Case 18's window, here so that no test depends on running first: 2 s before any Joy.
+        probe.spin_sim(2.0)
+        probe.before_joy = (list(probe.cmd), list(probe.arm), list(probe.twist))
         yield g, probe
     finally:
         probe.close()
@@ -147,16 +221,16 @@ def graph(tmp_path_factory):
 
 def test_case18_graph_start_up_before_any_joy_is_zero(graph) -> None:
     g, probe = graph
-    probe.spin_sim(2.0)
-    assert probe.cmd and probe.arm and probe.twist
-    peak_base = max(abs(m.linear.x) + abs(m.angular.z) for _, m in probe.cmd)
-    peak_arm = max(max(map(abs, m.velocity), default=0.0) for _, m in probe.arm)
+    cmd, arm, twist = probe.before_joy  # the graph's first 2 s and more (the fixture), no Joy yet
+    assert cmd and arm and twist
+    peak_base = max(_base(m) for _, m in cmd)
+    peak_arm = max(_arm(m) for _, m in arm)
     print(f"case 18: peak base {peak_base:.2e}, arm {peak_arm:.2e} before any Joy")
     # Before any Joy the plan has not moved: nothing to track, so the commands are exactly zero
     # (the stand-in's arm sags ~0.5 mrad as it settles; the controller does not chase that).
     assert peak_base == 0.0 and peak_arm == 0.0, f"a command before any Joy: base {peak_base:.2e}, arm {peak_arm:.2e}"
-    assert probe.all_finite()
-    assert all(m.twist.linear.y == 0.0 for _, m in probe.twist)
+    assert all(math.isfinite(m.v) and math.isfinite(m.omega) for _, m in cmd)
+    assert all(m.vy == 0.0 for _, m in twist)
 
 
 def _drive(probe: GraphProbe, seconds: float = 3.0) -> None:
@@ -175,8 +249,8 @@ WATCH_S = 6.0  # sim s watched after the event
 
 def _first_rest(probe: GraphProbe, since: float) -> float:
     """Sim time after ``since`` from which base and arm commands are exactly zero for REST_QUIET_S."""
-    samples = sorted([(t, abs(m.linear.x) + abs(m.angular.z)) for t, m in probe.cmd if t >= since]
-                     + [(t, max(map(abs, m.velocity), default=0.0)) for t, m in probe.arm if t >= since])
+    samples = sorted([(t, _base(m)) for t, m in probe.cmd if t >= since]
+                     + [(t, _arm(m)) for t, m in probe.arm if t >= since])
     start = None
     for t, magnitude in samples:
         if magnitude != 0.0:
@@ -192,17 +266,17 @@ def _stop_figures(probe: GraphProbe, label: str, t0: float) -> None:
     """After the event the base stops first, the arm holds the EE while the base coasts to rest,
     then every command is exactly zero (the controller's rest at the plan end). Later the rest may
     be broken only by small re-corrections (the EE drifting beyond 1 mm: the stand-in's base creeps)."""
-    before = [abs(m.linear.x) + abs(m.angular.z) for t, m in probe.cmd if t0 - 0.5 <= t < t0]
-    arm_before = [max(map(abs, m.velocity), default=0.0) for t, m in probe.arm if t0 - 0.5 <= t < t0]
+    before = [_base(m) for t, m in probe.cmd if t0 - 0.5 <= t < t0]
+    arm_before = [_arm(m) for t, m in probe.arm if t0 - 0.5 <= t < t0]
     base, _ = probe.stop_time(t0)
     rest = _first_rest(probe, t0)
-    after = [max(map(abs, m.velocity), default=0.0) for t, m in probe.arm if t >= t0 + rest]
+    after = [_arm(m) for t, m in probe.arm if t >= t0 + rest]
     moving = sum(1 for a in after if a != 0.0) / max(len(after), 1)
     print(f"{label}: base before {max(before):.4f}, arm before {max(arm_before):.4f}; base zero after "
           f"{base:.2f} s, all exactly zero after {rest:.2f} s; then {100 * moving:.0f} % re-correction "
           f"cycles, peak {max(after, default=0.0):.4f} rad/s [sim]")
     assert base <= BASE_STOP_S and rest <= ARM_REST_S, (label, base, rest)
-    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for t, m in probe.cmd if t >= t0 + rest), label
+    assert all(m.v == 0.0 and m.omega == 0.0 for t, m in probe.cmd if t >= t0 + rest), label
     assert moving <= 0.2 and max(after, default=0.0) <= 0.05, (label, moving, max(after, default=0.0))
     assert probe.all_finite()
 
@@ -214,7 +288,7 @@ def test_case1_2_nan_joy_after_forward_stops_and_never_keeps_velocity(graph) -> 
     t0 = probe.clock
     probe.spin_sim(WATCH_S)
     twists = [m for t, m in probe.twist if t >= t0 + 0.1]
-    assert twists and all(m.twist.linear.y == 0.0 for m in twists), "NaN Joy kept the last twist"
+    assert twists and all(m.vy == 0.0 for m in twists), "NaN Joy kept the last twist"
     _stop_figures(probe, "case 2 NaN Joy", t0)
     assert status_values(probe.teleop_status[-1])["_level"] == "2"  # ERROR: the rejection is reported
     assert "Joy input rejected" in g.nodes["spaceball_teleop"].log_path.read_text()
@@ -238,7 +312,7 @@ def test_case4_deadman_released_with_puck_deflected_repeats_zeros(graph) -> None
     probe.spin_sim(WATCH_S)
     late = [m for t, m in probe.twist if t >= t0 + 0.1]
     assert len(late) > 50, "zeros must be repeated at the output rate, not sent once"
-    assert all(m.twist.linear.y == 0.0 for m in late)
+    assert all(m.vy == 0.0 for m in late)
     try:
         _stop_figures(probe, "case 4 deadman released", t0)
     finally:
@@ -259,16 +333,14 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     if name in ("perceptive_reference", "coordination_controller"):
         # s* stale (controller safe state) or no controller (stand-in watchdogs): no command, or zeros
         recent = [m for t, m in probe.cmd if t >= t_kill + 0.5]
-        assert all(abs(m.linear.x) + abs(m.angular.z) <= EPS for m in recent), name
+        assert all(_base(m) <= EPS for m in recent), name
     g._spawn(entry)  # restart (the launcher's respawn path)
     t_restart = probe.clock
     assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()
-                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0,
-                            every=probe.send_joy, period_s=0.02), f"{name}: no recovery\n{entry.log_tail()}"
+                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0), f"{name}: no recovery\n{entry.log_tail()}"
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
-    dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
-              for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
+    dv, where = _max_slope(cmds)
     s_after = [s for t, s, _ in probe.s_star if t >= t_restart]
     # once the restarted estimate has settled (0.2 s of sim time after its first publication: a
     # start from a low s* is caught up by the windowed search within a few updates), on the plan
@@ -280,7 +352,7 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
           f"s* {s_before:.3f} -> {min(s_after):.3f}..{max(s_after):.3f} (settled on the same plan from "
           f"{min(s_settled, default=math.nan):.3f}; plans after the restart "
           f"{len({plan for t, _, plan in probe.s_star if t >= t_restart})})")
-    assert dv < 5.0, f"{name}: the restart made the base command jump ({dv:.2f} m/s^2)"
+    assert dv < 5.0, f"{name}: the restart made the base command jump ({dv:.2f} m/s^2: {where})"
     if name not in ("motion_plan", "spaceball_teleop"):  # those two begin a new plan (s* from 0): a
         # new motion_plan has a plan of its own, and the teleop gone is an operator stop
         assert min(s_settled, default=math.inf) >= s_before - 0.02, f"{name}: s* ran backwards after the restart"
@@ -289,7 +361,9 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     # open point 2; test_case24_operator_drives_on_after_the_long_block).
     if name == "perceptive_reference" and s_before > 0.05:  # a plan under way: resumed from the
         # s* the controller kept, not from a search of the whole plan
-        assert "resuming from the controller's last s*" in entry.log_path.read_text(), entry.log_tail()
+        assert "resuming from the controller's last s*" in entry.log_path.read_text(), (
+            f"{entry.log_tail()}\noperator stops at sim {[round(t, 2) for t in probe.operator_stops if t >= t_kill]} "
+            f"(kill {t_kill:.2f}, restart {t_restart:.2f}); Joy source's largest gap {probe.joy.max_gap_s:.3f} s")
     assert probe.all_finite()
     values = status_values(probe.ctrl_status[-1])
     print(f"  controller after the {name} restart: " + ", ".join(
@@ -301,21 +375,50 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     probe.spin_sim(1.0)
 
 
+def _max_slope(cmds: list[tuple[float, BaseCommand]]) -> tuple[float, str]:
+    """The largest linear-speed slope between consecutive /cmd_vel [m/s^2] and, for a failure
+    message, the commands around it (sim time taken in, v)."""
+    slopes = [abs(b.v - a.v) / max(tb - ta, CONTROL_PERIOD_S) for (ta, a), (tb, b) in zip(cmds, cmds[1:])]
+    if not slopes:
+        return 0.0, "no commands"
+    i = max(range(len(slopes)), key=slopes.__getitem__)
+    return slopes[i], "commands around it " + ", ".join(f"({t:.3f} s, {m.v:.4f})" for t, m in cmds[max(i - 3, 0):i + 5])
+
+
 def _rss_mb(g: Graph, names: tuple[str, ...]) -> dict[str, float]:
     return {n: psutil.Process(g.nodes[n].pid).memory_info().rss / 2**20 for n in names}
+
+
+def _block_base(probe: GraphProbe, blocked: bool) -> None:
+    """Place or remove the stand-in's base obstacle."""
+    assert probe.block.wait_for_service(10.0)
+    future = probe.block.call_async(SetBool.Request(data=blocked))
+    assert probe.spin_until(future.done, 10.0) and future.result().success, f"/sim/block_base {blocked}"
+
+
+def _push_into_the_block(probe: GraphProbe) -> None:
+    """Block the base and push straight into the obstacle (a turn is not blocked) until motion_plan
+    holds the backlog at its bound."""
+    _block_base(probe, True)
+    probe.axes, probe.buttons = AHEAD, HELD
+    assert probe.spin_until(lambda: bool(probe.plan_status)
+                            and status_values(probe.plan_status[-1]).get("holding") == "true", 60.0), \
+        "the backlog never reached its bound"
+
+
+def _let_go_then_unblock(probe: GraphProbe) -> float:
+    """The operator lets go, then the obstacle goes; returns the sim time it went."""
+    probe.axes = None
+    probe.spin_sim(1.0)
+    _block_base(probe, False)
+    return probe.clock
 
 
 def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph) -> None:
     g, probe = graph
     names = ("motion_plan", "perceptive_reference", "coordination_controller")
-    assert probe.block.wait_for_service(10.0)
-    future = probe.block.call_async(SetBool.Request(data=True))
-    probe.spin_until(future.done, 10.0)
     try:
-        probe.axes, probe.buttons = AHEAD, HELD  # straight into the obstacle (a turn is not blocked)
-        assert probe.spin_until(lambda: bool(probe.plan_status)
-                                and status_values(probe.plan_status[-1]).get("holding") == "true", 60.0,
-                                every=probe.send_joy, period_s=0.02), "the backlog never reached its bound"
+        _push_into_the_block(probe)
         rss0 = _rss_mb(g, names)
         values0 = status_values(probe.plan_status[-1])
         probe.spin_sim(8.0)
@@ -332,11 +435,7 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
         for n in names:
             assert rss1[n] - rss0[n] < 5.0, f"{n} memory grows: {rss0[n]:.1f} -> {rss1[n]:.1f} MB"
     finally:
-        probe.axes = None  # the operator lets go, then the obstacle goes
-        probe.spin_sim(1.0)
-        future = probe.block.call_async(SetBool.Request(data=False))
-        probe.spin_until(future.done, 10.0)
-    t_free = probe.clock
+        t_free = _let_go_then_unblock(probe)
     probe.spin_sim(6.0)
     # the operator let go before the obstacle went: the backlog is dropped, never driven later
     assert not probe.moving(t_free), "the robot drove the backlog after the operator had let go"
@@ -350,6 +449,12 @@ def test_case24_commanding_against_a_blocked_base_is_bounded_and_reported(graph)
                    "gone (the assertion carries the controller status).")
 def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
     g, probe = graph
+    try:
+        _push_into_the_block(probe)
+        probe.spin_sim(2.0)  # held at the bound: operator input refused
+    finally:
+        _let_go_then_unblock(probe)
+    probe.spin_sim(2.0)
     s_before = probe.s_star[-1][1]  # the operator stop at the end of the block began a new plan
     probe.axes, probe.buttons = AHEAD, HELD
     probe.spin_sim(4.0)
@@ -359,11 +464,19 @@ def test_case24_operator_drives_on_after_the_long_block(graph) -> None:
         f"stalled: controller {status_values(probe.ctrl_status[-1])}; plan {status_values(probe.plan_status[-1])}")
 
 
+def _forget_the_old_world(probe: GraphProbe) -> None:
+    """Drop every sample taken on the old sim time (the new one starts from 0), so the tests that
+    run later on this graph read the new world only."""
+    for samples in (probe.cmd, probe.arm, probe.twist, probe.s_star, probe.ctrl_status, probe.plan_status,
+                    probe.teleop_status):
+        samples.clear()
+
+
 COORDINATION_NODES = ("spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller")
 
 
 def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
-    """Last in the file, since it restarts the world: a restarted stand-in begins again at the
+    """A restarted stand-in is a new world: it begins again at the
     initial pose with sim time from 0. While it is dead, sim time stands still and nothing is
     commanded; once it is back, every node starts over (its clock ran backwards), a new plan begins
     at the robot as measured, s* is estimated along it from 0, and the operator drives again
@@ -375,28 +488,24 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     entry.process.kill()
     entry.process.wait(10)
     n_cmd, n_arm = len(probe.cmd), len(probe.arm)
-    probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)  # wall time: sim time stands still
+    probe.spin_for(2.0)  # wall time: sim time stands still
     dead = [m for _, m in probe.cmd[n_cmd:]]
     dead_arm = [m for _, m in probe.arm[n_arm:]]
-    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in dead[5:]), "commands while the robot is gone"
-    assert all(max(map(abs, m.velocity), default=0.0) == 0.0 for m in dead_arm[5:])
-    for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, probe.plan_status):
-        samples.clear()
+    assert all(m.v == 0.0 and m.omega == 0.0 for m in dead[5:]), "commands while the robot is gone"
+    assert all(_arm(m) == 0.0 for m in dead_arm[5:])
+    _forget_the_old_world(probe)
     g._spawn(entry)
-    assert probe.spin_until(lambda: probe.clock < t_old - 1.0 and entry.alive(), 60.0,
-                            every=probe.send_joy, period_s=0.02), f"no new sim time\n{entry.log_tail()}"
+    assert probe.spin_until(lambda: probe.clock < t_old - 1.0 and entry.alive(), 60.0), f"no new sim time\n{entry.log_tail()}"
     t_restart = probe.clock
-    assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and len(probe.s_star) > 10, 60.0,
-                            every=probe.send_joy, period_s=0.02), (
+    assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and len(probe.s_star) > 10, 60.0), (
         f"no recovery: controller {status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}")
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
-    dv = max((abs(b.linear.x - a.linear.x) / max(tb - ta, CONTROL_PERIOD_S)
-              for (ta, a), (tb, b) in zip(cmds, cmds[1:])), default=0.0)
+    dv, where = _max_slope(cmds)
     s_new = [s for t, s, _ in probe.s_star if t >= t_restart]
     print(f"case 16 stand-in: sim time {t_old:.2f} -> {t_restart:.2f} s, max base command slope after "
           f"restart {dv:.2f} m/s^2, s* along the new plan {min(s_new):.3f}..{max(s_new):.3f}")
-    assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2)"
+    assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2: {where})"
     assert min(s_new) < 0.02, "s* did not start over on the new plan"
     assert max(s_new) > min(s_new) + 0.05, "the operator cannot drive after the stand-in restart"
     assert probe.all_finite()
@@ -405,3 +514,4 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
         assert "the clock ran backwards" in log, f"{name} did not start over\n{g.nodes[name].log_tail()}"
     probe.axes = None
     probe.spin_sim(1.0)
+    _forget_the_old_world(probe)  # samples a node sent before the probe saw the new sim time

@@ -21,7 +21,7 @@ from geometry_msgs.msg import Twist  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from mm_bringup.launcher import Graph  # noqa: E402
-from mm_coordination.nodes.convert import stamp_to_s, table_from_msg  # noqa: E402
+from mm_coordination.nodes.convert import table_from_msg  # noqa: E402
 from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
 from tests.safety.conftest import node_env, status_values  # noqa: E402
 from tests.safety.test_graph_faults import CONTROL_PERIOD_S, FORWARD, HELD, GraphProbe, graph_config  # noqa: E402
@@ -66,29 +66,31 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
         entry.process.kill()
         entry.process.wait(10)
         t_kill = time.time()
-        probe.spin_for(2.0, every=probe.send_joy, period_s=0.02)
+        probe.spin_for(2.0)
         return t_kill
 
     def start_stand_in() -> bool:
         """Start it again; whether its commands then arrive (within 20 s)."""
         graph._spawn(entry)
         sim_status.clear()
-        return probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0, every=probe.send_joy,
-                                period_s=0.02)
+        return probe.spin_until(lambda: _commands_arrive(last(sim_status)), 20.0)
 
     try:
         graph.wait_ready(60.0)
         assert probe.spin_until(lambda: len(probe.cmd) > 5, 60.0), "no /cmd_vel"
         probe.axes, probe.buttons = FORWARD, HELD
-        assert probe.spin_until(lambda: bool(probe.s_star) and probe.s_star[-1][1] > 0.1, 60.0,
-                                every=probe.send_joy, period_s=0.02), "the operator cannot drive"
+        assert probe.spin_until(lambda: bool(probe.s_star) and probe.s_star[-1][1] > 0.1, 60.0), \
+            "the operator cannot drive"
         plan_before = probe.s_star[-1][2]
         t_kill = kill_stand_in()
         # the controller's own watchdog: no state, zero commands (after its 0.2 s timeout). Judged
         # by the stamp the controller gave each command (base and arm go out together), since on a
         # loaded machine this probe may take commands in well after they were sent.
-        dead = [m for _, m in probe.arm if stamp_to_s(m.header.stamp) >= t_kill + 0.5]
-        assert dead and all(max(map(abs, m.velocity)) == 0.0 for m in dead), "commands while the robot is gone"
+        dead = [m for _, m in probe.arm if m.stamp_s >= t_kill + 0.5]
+        assert dead and all(max(map(abs, m.velocity)) == 0.0 for m in dead), (
+            f"commands while the robot is gone ({len(dead)} arm commands stamped 0.5 s after the kill, "
+            f"{len(probe.arm)} in all, newest stamped {probe.arm[-1][1].stamp_s - t_kill if probe.arm else math.nan:.2f} "
+            f"s after it)\n{_log_tails(graph)}")
         for samples in (probe.cmd, probe.arm, probe.s_star, probe.ctrl_status, wall_cmd):
             samples.clear()
         if not start_stand_in():
@@ -100,7 +102,7 @@ def test_case16_base_driver_restart_on_wall_time_begins_a_new_plan(tmp_path: Pat
             kill_stand_in()
             assert start_stand_in(), f"twice no command reached the restarted stand-in: {last(sim_status)}"
         assert probe.spin_until(lambda: any(plan != plan_before and s > 0.1 for _, s, plan in probe.s_star),
-                                60.0, every=probe.send_joy, period_s=0.02), (
+                                60.0), (
             f"no new plan driven after the driver restart: controller {last(probe.ctrl_status)}\n"
             f"motion_plan {last(probe.plan_status)}\nteleop {last(probe.teleop_status)}\n"
             f"stand-in {last(sim_status)}\nlast perceptive_reference rows {reference}\n{_log_tails(graph)}")
