@@ -2,7 +2,9 @@
 
 Cases 9 (joint limit), 10 (singularity), 11 (stamp policy), 17 (bad /joint_states and /odom),
 18 (start-up with no input), 23 (discovery warning at node start) and 16 (a base driver restart). The controller runs on the
-system clock here (no stand-in), so the world's stamps and the plan's times are wall time.
+system clock here (no stand-in), so the world's stamps and the plan's times are wall time. The
+tests share one controller in any order: case 18's windows are taken by the fixture, and the base
+driver restart ends with the odometry back at the origin the plans are made at.
 """
 
 from __future__ import annotations
@@ -143,22 +145,25 @@ def world(start_proc):
     w = World()
     assert w.spin_until(lambda: len(w.cmd) > 3, 30.0), "controller published nothing:\n" + proc.log()
     w.proc = proc
+    # Case 18's windows, here so that no test depends on running first: 0.5 s with nothing from the
+    # world, then 0.5 s with measurements but no plan and no s*.
+    w.spin_for(0.5)
+    w.no_input = w.recent_outputs(0.0)
+    t = time.monotonic()
+    w.spin_for(0.5, every=lambda: (w.js_pub.publish(JointState(name=list(P.arm_joints), position=list(HOME))), None))
+    w.measurements_only = w.recent_outputs(t)
     yield w
     w.close()
 
 
 def test_case18_start_up_without_input_is_zero_and_finite(world: World) -> None:
-    world.spin_for(0.5)  # nothing published by the world yet
-    cmds, arms = world.recent_outputs(0.0)
+    cmds, arms = world.no_input  # the fixture's first 0.5 s: nothing published by the world yet
     assert len(cmds) > 10 and len(arms) > 10
     for m in cmds:
         assert m.linear.x == 0.0 and m.angular.z == 0.0
     assert all(np.all(a == 0.0) for a in arms)
     # measurements but no plan and no s*: still zero, no NaN
-    t = time.monotonic()
-    world.spin_for(0.5, every=lambda: (world.js_pub.publish(JointState(
-        name=list(P.arm_joints), position=list(HOME))), None))
-    cmds, arms = world.recent_outputs(t)
+    cmds, arms = world.measurements_only
     assert cmds and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in cmds)
     assert all(np.all(np.isfinite(a)) and np.all(a == 0.0) for a in arms)
 
@@ -291,8 +296,7 @@ def test_case17_bad_joint_states_and_odom_jumps_are_rejected(world: World) -> No
 
 
 def test_case16_base_driver_restart_holds_until_a_plan_begun_since(world: World) -> None:
-    """Last in the file (the odometry origin moves): a base driver restarted on wall time, with no
-    clock to run backwards. The state falls silent, then /odom begins again 1.2 m away (a wheel
+    """A base driver restarted on wall time, with no clock to run backwards. The state falls silent, then /odom begins again 1.2 m away (a wheel
     odometry restarted at its origin). The controller takes the new pose, but holds still rather
     than track the plan made in the old odometry frame; a plan begun since the restart is tracked."""
     _good_motion(world)
@@ -308,5 +312,12 @@ def test_case16_base_driver_restart_holds_until_a_plan_begun_since(world: World)
     assert "odometry restarted" in world.proc.log()
     assert world.last_status()["status"] == "no_plan", world.last_status()  # the old plan does not count
     _good_motion(world)  # a plan begun now
+    world.run(0.8)
+    assert np.linalg.norm(world.arm_cmd()) > 0.01, world.last_status()
+    # the driver restarts once more, back at the origin the other tests' plans are made at
+    world.spin_for(1.5)
+    world.odom_x = 0.0
+    world.run(0.5)
+    _good_motion(world)
     world.run(0.8)
     assert np.linalg.norm(world.arm_cmd()) > 0.01, world.last_status()
