@@ -4,7 +4,7 @@
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 
 import pytest
 
@@ -15,6 +15,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from mm_coordination.nodes.convert import stamp_to_s  # noqa: E402
 from mm_description import robot_params  # noqa: E402
 from tests.safety.conftest import Probe, status_values  # noqa: E402
 
@@ -54,6 +55,30 @@ class SimProbe(Probe):
         end = self.clock + seconds
         assert self.spin_until(lambda: self.clock >= end, 60.0, every=every, period_s=0.02)
 
+    def state_stamp(self) -> float:
+        return stamp_to_s(self.js[-1].header.stamp) if self.js else -1.0
+
+    def until(self, condition: Callable[[], bool], seconds: float, every=None) -> bool:
+        """Spin (publishing with ``every``) until ``condition`` holds on a state taken after now, or
+        ``seconds`` of sim time passed; whether it held. Waited for, not read at a fixed time: this
+        probe publishes from its spin loop, and on a loaded machine a stall of it longer than the arm
+        watchdog (0.1 s of sim time, 50 ms of wall time here) lets the arm stop for a moment."""
+        t0, end = self.state_stamp(), self.clock + seconds
+        self.spin_until(lambda: (self.state_stamp() > t0 and condition()) or self.clock >= end, 60.0,
+                        every=every, period_s=0.02)
+        return self.state_stamp() > t0 and condition()
+
+    def quiet_arm(self) -> dict[str, str]:
+        """Wait for the stand-in to report 0.3 s of sim time without an arm command (0.1 s watchdog
+        and the 0.03 s arm lag, with margin), then for a state taken after that report."""
+        n = len(self.status)
+        assert self.spin_until(lambda: len(self.status) > n
+                               and float(status_values(self.status[-1])["arm_command_age_s"]) >= 0.3, 30.0), \
+            status_values(self.status[-1])
+        t_quiet = stamp_to_s(self.status[-1].header.stamp)
+        assert self.spin_until(lambda: self.state_stamp() >= t_quiet, 30.0)
+        return status_values(self.status[-1])
+
 
 @pytest.fixture(scope="module")
 def sim(start_proc):
@@ -85,14 +110,16 @@ def test_case13_second_arm_command_publisher_refuses_arm_motion(sim: SimProbe) -
     def move() -> None:
         sim.arm.publish(JointState(name=list(P.arm_joints), velocity=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3]))
 
-    sim.spin_sim(0.5, every=move)
-    assert sim.arm_speed() > 0.2
+    assert sim.until(lambda: sim.arm_speed() > 0.2, 2.0, every=move), "one publisher: the arm must move"
     second = sim.node.create_publisher(JointState, "/arm/joint_velocity_command", 10)
-    sim.spin_sim(0.6, every=move)
-    assert sim.arm_speed() < 0.02
+    # refused once the stand-in sees the second publisher (its 10 Hz graph check), then the arm rests
+    assert sim.spin_until(lambda: "2 publishers on /arm/joint_velocity_command"
+                          in status_values(sim.status[-1])["command_publishers"], 30.0, every=move, period_s=0.02)
+    t_refused = stamp_to_s(sim.status[-1].header.stamp)
+    sim.spin_until(lambda: sim.state_stamp() >= t_refused + 0.3, 30.0, every=move, period_s=0.02)
+    assert sim.arm_speed() < 0.02, "two publishers: arm motion must be refused"
     sim.node.destroy_publisher(second)
-    sim.spin_sim(0.6, every=move)
-    assert sim.arm_speed() > 0.2
+    assert sim.until(lambda: sim.arm_speed() > 0.2, 5.0, every=move), "resolved: arm motion allowed again"
 
 
 def test_case14_incompatible_qos_is_reported_and_robot_stays_still(sim: SimProbe) -> None:
@@ -120,8 +147,7 @@ def test_case11_future_stamp_does_not_keep_an_arm_command_alive(sim: SimProbe) -
         msg.header.stamp.sec = 2_000_000_000  # far in the future
         sim.arm.publish(msg)
 
-    sim.spin_sim(0.5, every=move)
-    assert sim.arm_speed() > 0.2, "a future stamp is not a reason to reject (stamps are not trusted)"
-    t_stop = sim.clock
-    sim.spin_sim(0.3)  # 0.1 s arm watchdog + 0.03 s arm time constant, generous margin
-    assert sim.arm_speed() < 0.02, f"arm still moving {sim.clock - t_stop:.2f} s after the last command"
+    assert sim.until(lambda: sim.arm_speed() > 0.2, 2.0, every=move), \
+        "a future stamp is not a reason to reject (stamps are not trusted)"
+    status = sim.quiet_arm()
+    assert sim.arm_speed() < 0.02, f"arm still moving {status['arm_command_age_s']} s after the last command"
