@@ -45,8 +45,8 @@ HELD, RELEASED = [1, 0], [0, 0]
 EPS = 1e-3  # m/s, rad/s: a robot at rest is held by feedback commands of ~1e-4 (docs/safety.md)
 MAX_LEAD_S = 0.3  # m of s, motion_plan default
 # One cycle of coordination_controller (control_rate_hz 100). /cmd_vel carries no stamp, so a command
-# slope is taken over receive times, but two commands the probe took in within one /clock tick are
-# still a control cycle apart: the slope divides by at least this.
+# slope is taken over the stamps of the arm commands sent in the same cycles (BaseCommand.stamp_s),
+# but two commands are always at least a control cycle apart: the slope divides by at least this.
 CONTROL_PERIOD_S = 0.01
 
 
@@ -73,6 +73,11 @@ class BaseCommand(NamedTuple):
 
     v: float  # m/s
     omega: float  # rad/s
+    # The controller's stamp of the arm command of its cycle (sent just before the twist; a twist
+    # that overtook it gets the cycle before's) [s]: /cmd_vel carries none, and the probe may
+    # lose commands while it stalls (the controller's publisher keeps the last 10), so receive
+    # times alone can make two commands 0.2 s apart look consecutive.
+    stamp_s: float = math.nan
 
 
 class ArmCommand(NamedTuple):
@@ -111,6 +116,7 @@ class GraphProbe(Probe):
         self.teleop_status: deque[DiagnosticArray] = deque(maxlen=STATUS_KEPT)
         self.ctrl_status: deque[DiagnosticArray] = deque(maxlen=STATUS_KEPT)
         self.s_star: list[tuple[float, float, float]] = []  # (sim time, s*, plan_t0 of its plan)
+        self._arm_stamp = math.nan
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
         n.create_subscription(Twist, "/cmd_vel", self._on_cmd, 200)
         n.create_subscription(JointState, "/arm/joint_velocity_command", self._on_arm, 200)
@@ -145,10 +151,11 @@ class GraphProbe(Probe):
         self.clock = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
     def _on_cmd(self, msg: Twist) -> None:
-        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z)))
+        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp)))
 
     def _on_arm(self, msg: JointState) -> None:
-        self.arm.append((self.clock, ArmCommand(stamp_to_s(msg.header.stamp), tuple(msg.velocity))))
+        self._arm_stamp = stamp_to_s(msg.header.stamp)
+        self.arm.append((self.clock, ArmCommand(self._arm_stamp, tuple(msg.velocity))))
 
     def _on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular
@@ -376,13 +383,19 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
 
 
 def _max_slope(cmds: list[tuple[float, BaseCommand]]) -> tuple[float, str]:
-    """The largest linear-speed slope between consecutive /cmd_vel [m/s^2] and, for a failure
-    message, the commands around it (sim time taken in, v)."""
-    slopes = [abs(b.v - a.v) / max(tb - ta, CONTROL_PERIOD_S) for (ta, a), (tb, b) in zip(cmds, cmds[1:])]
+    """The largest linear-speed slope between consecutive /cmd_vel [m/s^2], over the time between
+    their control cycles (the arm stamps; the receive times where a stamp is missing or runs
+    backwards, as across a stand-in restart), and, for a failure message, the commands around it."""
+    def dt(ta: float, a: BaseCommand, tb: float, b: BaseCommand) -> float:
+        sent = b.stamp_s - a.stamp_s
+        return max(sent if math.isfinite(sent) and sent >= 0.0 else tb - ta, CONTROL_PERIOD_S)
+
+    slopes = [abs(b.v - a.v) / dt(ta, a, tb, b) for (ta, a), (tb, b) in zip(cmds, cmds[1:])]
     if not slopes:
         return 0.0, "no commands"
     i = max(range(len(slopes)), key=slopes.__getitem__)
-    return slopes[i], "commands around it " + ", ".join(f"({t:.3f} s, {m.v:.4f})" for t, m in cmds[max(i - 3, 0):i + 5])
+    return slopes[i], "commands around it (taken in, sent, v) " + ", ".join(
+        f"({t:.3f} s, {m.stamp_s:.3f} s, {m.v:.4f} m/s)" for t, m in cmds[max(i - 3, 0):i + 5])
 
 
 def _rss_mb(g: Graph, names: tuple[str, ...]) -> dict[str, float]:
