@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -88,15 +92,7 @@ def _git(repo: Path, *args: str) -> None:
 
 
 def test_stress_suite_clones_head_and_tallies_runs(tmp_path: Path, capsys) -> None:
-    repo = tmp_path / "repo"
-    (repo / "scripts").mkdir(parents=True)
-    (repo / "scripts/setup").write_text("#!/usr/bin/env bash\necho setup >> \"$(dirname \"$0\")/../calls.txt\"\n")
-    (repo / "scripts/test").write_text(FAKE_TEST)
-    for name in ("setup", "test"):
-        (repo / "scripts" / name).chmod(0o755)
-    _git(repo, "init", "-q")
-    _git(repo, "add", ".")
-    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "fake")
+    repo = _fake_repo(tmp_path, FAKE_TEST)
     (repo / "scripts/test").write_text("#!/bin/sh\nexit 3\n")  # not committed: not in the clone
     out = tmp_path / "out"
     parser = argparse.ArgumentParser()
@@ -116,6 +112,37 @@ def test_stress_suite_clones_head_and_tallies_runs(tmp_path: Path, capsys) -> No
     calls = (clone / "calls.txt").read_text().splitlines()
     assert calls[0] == "setup" and len(calls) == 4
     assert calls[1].startswith("61 -p no:cacheprovider --junitxml=") and calls[1].endswith("-p randomly")
+
+
+def _fake_repo(root: Path, test_script: str) -> Path:
+    repo = root / "repo"
+    (repo / "scripts").mkdir(parents=True)
+    (repo / "scripts/setup").write_text("#!/usr/bin/env bash\necho setup >> \"$(dirname \"$0\")/../calls.txt\"\n")
+    (repo / "scripts/test").write_text(test_script)
+    for name in ("setup", "test"):
+        (repo / "scripts" / name).chmod(0o755)
+    _git(repo, "init", "-q")
+    _git(repo, "add", ".")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "fake")
+    return repo
+
+
+def test_sigterm_stops_the_running_suite_and_writes_the_tally(tmp_path: Path) -> None:
+    pid_file = tmp_path / "suite.pid"
+    repo = _fake_repo(tmp_path, f"#!/usr/bin/env bash\necho $$ > {pid_file}\nexec sleep 60\n")
+    out = tmp_path / "out"
+    stress = subprocess.Popen([sys.executable, "-m", "mm_bringup.cli", "stress-suite", "2", "--source", str(repo),
+                               "--domains", "61", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 30.0
+    while not (pid_file.exists() and pid_file.read_text().strip()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    suite_pid = int(pid_file.read_text())
+    stress.send_signal(signal.SIGTERM)
+    output = stress.communicate(timeout=30.0)[0].decode()
+    assert stress.returncode != 0, output
+    with pytest.raises(ProcessLookupError):
+        os.kill(suite_pid, 0)  # the suite it was running is gone too
+    assert "0 of 0 runs green" in (out / "tally.txt").read_text(), output
 
 
 def test_cli_knows_the_command() -> None:

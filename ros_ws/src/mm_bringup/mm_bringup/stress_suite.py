@@ -16,6 +16,7 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -25,10 +26,12 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 __all__ = ["RunResult", "add_arguments", "domain_ids", "parse_junit", "run", "tally", "node_id"]
 
 DOMAIN_SPAN = 40  # ids in the default range (a pid-based block within the valid 1-100)
+STOP_GRACE_S = 30.0  # s an interrupted suite has to stop its node processes before SIGKILL
 
 
 @dataclass
@@ -190,6 +193,32 @@ def clone_env(domain_id: int) -> dict[str, str]:
     return env
 
 
+def _run_child(command: Sequence[str], cwd: Path, env: dict[str, str], log: Any) -> int:
+    """Run ``command`` in a session of its own; if this process is interrupted (Ctrl-C, SIGTERM),
+    stop the whole run first (SIGINT, so pytest stops its graphs; SIGKILL after STOP_GRACE_S), so no
+    suite is left running without its tally."""
+    child = subprocess.Popen(list(command), cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                             stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        return child.wait()
+    except BaseException:
+        for sig in (signal.SIGINT, signal.SIGKILL):
+            try:
+                os.killpg(child.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                child.wait(STOP_GRACE_S)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        raise
+
+
+def _raise_exit(signum: int, _frame: Any) -> None:
+    raise SystemExit(128 + signum)
+
+
 def run_suite(clone: Path, index: int, domain_id: int, out: Path, pytest_args: Sequence[str],
               test_command: Sequence[str] = ("scripts/test",)) -> RunResult:
     """One run of the clone's test command with its own domain id and a JUnit report in ``out``."""
@@ -200,8 +229,7 @@ def run_suite(clone: Path, index: int, domain_id: int, out: Path, pytest_args: S
     load_before = os.getloadavg()[0]
     start = time.monotonic()
     with open(log, "w", encoding="utf-8") as handle:
-        code = subprocess.run(command, cwd=clone, env=env, stdin=subprocess.DEVNULL, stdout=handle,
-                              stderr=subprocess.STDOUT).returncode
+        code = _run_child(command, clone, env, handle)
     result = RunResult(index=index, domain_id=domain_id, exit_code=code, wall_s=time.monotonic() - start,
                        load_before=load_before, load_after=os.getloadavg()[0], log=str(log))
     if report.exists():
@@ -247,12 +275,12 @@ def run(args: argparse.Namespace) -> int:
           f"output in {out}", flush=True)
     results: list[RunResult] = []
     setup_s = 0.0
+    signal.signal(signal.SIGTERM, _raise_exit)  # a SIGTERM stops the current run and writes the tally
     try:
         # Set up once, as scripts/test would on its first run, so that the runs' times compare.
         start = time.monotonic()
         with open(out / "setup.log", "w", encoding="utf-8") as handle:
-            code = subprocess.run(["scripts/setup"], cwd=clone, env=clone_env(domains[0]), stdin=subprocess.DEVNULL,
-                                  stdout=handle, stderr=subprocess.STDOUT).returncode
+            code = _run_child(["scripts/setup"], clone, clone_env(domains[0]), handle)
         setup_s = time.monotonic() - start
         print(f"mm stress-suite: scripts/setup of the clone took {setup_s:.0f} s (exit {code})", flush=True)
         if code != 0:
