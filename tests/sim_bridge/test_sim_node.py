@@ -158,15 +158,32 @@ def test_topics_types_and_rates(sim_node) -> None:
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
 
 
+def _stamp_s(msg: JointState | Odometry | DiagnosticArray) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _status_values(probe: Probe) -> dict[str, str]:
+    return {kv.key: kv.value for kv in probe.status[-1].status[0].values} if probe.status else {}
+
+
 def test_cmd_vel_drives_and_watchdog_zeroes_stale_command(sim_node) -> None:
     probe = sim_node
     twist = Twist()
     twist.linear.x = 0.3
-    probe.spin_sim(2.5, every=lambda: probe.cmd_vel.publish(twist))
-    assert probe.truth[-1].twist.twist.linear.x > 0.1
-    assert probe.wheel_speed() > 0.5
-    # stop publishing: after the 0.5 s watchdog and a few lag time constants, the base is still
-    probe.spin_sim(3.5)
+    t0 = probe.sim_time()
+    # waited for on the newest state (see _held_command_moves_joint), within 5 s of sim time
+    probe.spin_until(lambda: (_stamp_s(probe.joint_states[-1]) > t0 + 1.0 and probe.wheel_speed() > 0.5
+                              and probe.truth[-1].twist.twist.linear.x > 0.1) or probe.sim_time() > t0 + 5.0,
+                     every=lambda: probe.cmd_vel.publish(twist))
+    assert probe.wheel_speed() > 0.5 and probe.truth[-1].twist.twist.linear.x > 0.1, _status_values(probe)
+    # stop publishing: once the stand-in reports 3.5 s without a base command (the 0.5 s watchdog and
+    # a few lag time constants), a state taken after that report shows the base still
+    n = len(probe.status)
+    assert probe.spin_until(lambda: len(probe.status) > n
+                            and float(_status_values(probe)["base_command_age_s"]) >= 3.5), _status_values(probe)
+    t_quiet = _stamp_s(probe.status[-1])
+    assert probe.spin_until(lambda: _stamp_s(probe.joint_states[-1]) >= t_quiet
+                            and _stamp_s(probe.truth[-1]) >= t_quiet)
     assert probe.wheel_speed() < 0.05
     assert abs(probe.truth[-1].twist.twist.linear.x) < 0.02
 
@@ -176,10 +193,6 @@ def _arm_js(names: list[str], velocities: list[float]) -> JointState:
     msg.name = names
     msg.velocity = velocities
     return msg
-
-
-def _stamp_s(msg: JointState | DiagnosticArray) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def _held_command_moves_joint(probe: Probe, publish: Callable[[], None], joint: int, speed: float) -> None:
@@ -210,10 +223,6 @@ def _arm_rests_after_its_watchdog(probe: Probe) -> None:
     t_quiet = _stamp_s(probe.status[-1])
     assert probe.spin_until(lambda: _stamp_s(probe.joint_states[-1]) >= t_quiet, timeout_s=10.0)
     assert max(abs(probe.arm_velocity(i)) for i in range(7)) < 0.02, probe.joint_states[-1].velocity
-
-
-def _status_values(probe: Probe) -> dict[str, str]:
-    return {kv.key: kv.value for kv in probe.status[-1].status[0].values} if probe.status else {}
 
 
 def _fresh_status(probe: Probe) -> dict[str, str]:
