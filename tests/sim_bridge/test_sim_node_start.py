@@ -14,6 +14,7 @@ import time
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from test_sim_node import Probe, ros_context, start_node, stop_node  # noqa: E402,F401 (fixture)
@@ -56,10 +57,19 @@ def test_obstacle_change_is_reported_at_its_step(ros_context, tmp_path) -> None:
     schedule = tmp_path / "events.yaml"
     schedule.write_text("events:\n  - {time_s: 0.5, action: block_base}\n"
                         "  - {time_s: 1.25, action: unblock_base}\n")
-    # status_rate_hz 0.1: a periodic status alone would come 10 s of wall time apart
-    proc = start_node(f"event_schedule_file:={schedule}", "status_rate_hz:=0.1")
     probe = Probe()
+    statuses: list[DiagnosticArray] = []  # every status (the probe's own subscription keeps the newest)
+    probe.node.create_subscription(DiagnosticArray, "/sim/status", statuses.append, 10)
+    # status_rate_hz 0.1: a periodic status alone would come 10 s of wall time apart. The events come
+    # 0.17 s and 0.42 s of wall time after sim time starts, so the stand-in holds sim time at 0 until
+    # two /clock subscribers listen: the probe's, and a second one it adds once it has discovered the
+    # status publisher (a status sent before its subscriber matched is never delivered).
+    proc = start_node(f"event_schedule_file:={schedule}", "status_rate_hz:=0.1", "start_clock_subscribers:=2",
+                      "start_wait_timeout_s:=60.0")
     try:
+        assert probe.spin_until(lambda: probe.node.count_publishers("/sim/status") > 0, timeout_s=60.0)
+        assert probe.sim_time() == 0.0, "sim time ran before the probe listened to /sim/status"
+        probe.node.create_subscription(Clock, "/clock", lambda _m: None, 10)
         assert probe.spin_until(lambda: probe.sim_time() > 2.0, timeout_s=60.0)
         probe.spin_until(lambda: False, timeout_s=0.3)
     finally:
@@ -67,7 +77,7 @@ def test_obstacle_change_is_reported_at_its_step(ros_context, tmp_path) -> None:
         stop_node(proc)
     changes = []
     last = None
-    for msg in probe.status:
+    for msg in statuses:
         value = {kv.key: kv.value for kv in msg.status[0].values}["base_blocked"]
         if value != last:
             changes.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, value))
