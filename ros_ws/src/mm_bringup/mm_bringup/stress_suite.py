@@ -31,7 +31,7 @@ from typing import Any
 __all__ = ["RunResult", "add_arguments", "domain_ids", "parse_junit", "run", "tally", "node_id"]
 
 DOMAIN_SPAN = 40  # ids in the default range (a pid-based block within the valid 1-100)
-STOP_GRACE_S = 30.0  # s an interrupted suite has to stop its node processes before SIGKILL
+STOP_GRACE_S = 20.0  # s an interrupted suite has after each signal before the next (SIGINT, SIGTERM, SIGKILL)
 
 
 @dataclass
@@ -193,16 +193,22 @@ def clone_env(domain_id: int) -> dict[str, str]:
     return env
 
 
+def _default_sigint() -> None:  # runs in the child between fork and exec
+    # A command started in the background by a shell inherits SIGINT ignored, and Python then
+    # installs no KeyboardInterrupt handler: the suite could not be stopped cleanly.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _run_child(command: Sequence[str], cwd: Path, env: dict[str, str], log: Any) -> int:
     """Run ``command`` in a session of its own; if this process is interrupted (Ctrl-C, SIGTERM),
-    stop the whole run first (SIGINT, so pytest stops its graphs; SIGKILL after STOP_GRACE_S), so no
-    suite is left running without its tally."""
+    stop the whole run first (SIGINT, so pytest stops its graphs; then SIGTERM and SIGKILL,
+    STOP_GRACE_S apart), so no suite is left running without its tally."""
     child = subprocess.Popen(list(command), cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=log,
-                             stderr=subprocess.STDOUT, start_new_session=True)
+                             stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=_default_sigint)
     try:
         return child.wait()
     except BaseException:
-        for sig in (signal.SIGINT, signal.SIGKILL):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             try:
                 os.killpg(child.pid, sig)
             except ProcessLookupError:
