@@ -356,7 +356,11 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     g._spawn(entry)  # restart (the launcher's respawn path)
     t_restart = probe.clock
     assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()
-                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0), f"{name}: no recovery\n{entry.log_tail()}"
+                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0), (
+        f"{name}: no recovery (process alive {entry.alive()}; publishers seen on /cmd_vel "
+        f"{probe.node.count_publishers('/cmd_vel')}, /mm/status {probe.node.count_publishers('/mm/status')}; "
+        f"newest controller status {status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}; "
+        f"Joy source's largest gap {probe.joy.max_gap_s:.3f} s)\n{entry.log_tail()}")
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
     dv, where = _max_slope(cmds)
