@@ -1,4 +1,4 @@
-"""Behaviours B1-B7 of design.md section 4 on the kinematic test plant, for the three methods.
+"""Behaviours B1-B7 of the method (docs/method.md §4, docs/coordination.md) on the kinematic test plant, for the three methods.
 
 Cases are E1-like (a straight EE line along world y, lateral to the base heading) and E2-like
 (seeded random smooth spaceball streams). The plant: base lag 0.6 s, dead start 0.6 s, yaw gain
@@ -80,7 +80,7 @@ def test_b2_base_lag_arm_waits_and_contour_error_below_traditional(method: str) 
     early = window(trace, 0.2, 1.2)  # the base has not started (dead start 0.6 s, then lag)
     assert np.all(trace.s_a[early] - trace.s_b[early] <= LEAD + 5e-3)  # arm held within the lead
     assert np.max(trad.s_a[early] - trad.s_b[early]) > LEAD + 0.015  # the traditional arm runs ahead
-    if method == "perceptive":  # the paper form leaves the base's turning error in the EE (design.md 4)
+    if method == "perceptive":  # the paper form leaves the base's turning error in the EE (docs/method.md §5)
         assert rms(trace.contour_error()) < rms(trad.contour_error())
 
 

@@ -1,4 +1,4 @@
-"""s* estimator (eq. 15) and the travelled-distance integrator: the four traps of design.md section 4."""
+"""s* estimator (eq. 15) and the travelled-distance integrator: the traps of docs/method.md §4."""
 
 from __future__ import annotations
 

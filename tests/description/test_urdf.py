@@ -60,7 +60,7 @@ def test_joint_inventory() -> None:
 
 
 def test_numbers_match_the_design_notes() -> None:
-    """design.md §1: wheelbase 0.5715 m, track 0.6735 m, rho 0.267 m, arm offsets d, limits."""
+    """The description's robot (docs/method.md §1, mm_description/README.md): wheelbase 0.5715 m, track 0.6735 m, rho 0.267 m, arm offsets d, limits."""
     params = robot_params()
     assert params.wheelbase_m == pytest.approx(0.5715, abs=1e-4)
     assert params.track_m == pytest.approx(0.6735, abs=2e-4)

@@ -13,7 +13,7 @@ the free subsystem ``r_dot / k`` ahead and lets the blocked one push at full spe
 
 so ``s_ref`` never leads s* by more than ``lead_max_s``: when one subsystem stalls, s* stalls and
 both references stop within ``lead_max_s``; when it moves again, ``s_ref`` resumes by itself. With
-``lead_ramp_s == lead_max_s`` this is exactly design.md's ``sat(1 - (s_ref - s*)/Delta_s_max)``.
+``lead_ramp_s == lead_max_s`` this is ``sat(1 - (s_ref - s*)/Delta_s_max)``.
 
 - ``perceptive`` (default): base law of eq. 16 on (d, theta) at ``s_ref``; the arm closes the EE
   loop in the world through the *measured* base pose and velocity:

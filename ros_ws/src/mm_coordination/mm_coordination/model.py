@@ -2,7 +2,7 @@
 
 The Pinocchio model is built from the URDF with a planar root joint (configuration
 ``[x, y, cos(theta), sin(theta)]``, velocity ``(v_x, v_y, omega)`` in ``base_link`` axes) and the four
-wheel joints locked, so it has ``nq = 4 + 7`` and ``nv = 3 + 7``. Following design.md section 2:
+wheel joints locked, so it has ``nq = 4 + 7`` and ``nv = 3 + 7``. Following docs/method.md §2:
 
 - the corrected admissible-velocity matrix ``J_adm(theta) = [[cos, 0], [sin, 0], [0, 1]]`` maps
   ``(v, omega)`` to ``(x_dot, y_dot, theta_dot)``; with a planar root joint, ``J_b J_adm`` is exactly the
@@ -71,7 +71,7 @@ def _as_slice(indices: list[int]) -> slice | np.ndarray:
 
 
 def j_adm(theta: float) -> np.ndarray:
-    """Corrected admissible-velocity matrix (design.md section 2): ``(x_dot, y_dot, theta_dot) = J_adm (v, omega)``.
+    """Corrected admissible-velocity matrix (docs/method.md §2): ``(x_dot, y_dot, theta_dot) = J_adm (v, omega)``.
 
     Args:
         theta: Base heading in the world [rad].

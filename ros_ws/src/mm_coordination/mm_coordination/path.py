@@ -1,7 +1,7 @@
 """Path parameter s and the small rotation maths the plan needs (pure numpy, no Pinocchio objects).
 
 s is the arc length of the end-effector reference path with rotations counted through a
-characteristic length L (design.md section 4): ``ds = sqrt(|dp|^2 + (L |dphi|)^2)``, so a pure
+characteristic length L (docs/method.md §4): ``ds = sqrt(|dp|^2 + (L |dphi|)^2)``, so a pure
 rotation of the tool advances s as well.
 
 Quaternions are ``(x, y, z, w)`` (Pinocchio/Eigen coefficient order), unit norm. Functions here take

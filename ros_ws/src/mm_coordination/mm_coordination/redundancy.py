@@ -1,6 +1,6 @@
 """Redundancy resolution (eq. 11): ``u = J^+ r_dot + (I - J^+ J) u0``, null-space objectives, saturation.
 
-Three inverses are offered (design.md section 3):
+Three inverses are offered (docs/method.md §3):
 
 - ``"pinv"``: the Moore-Penrose pseudo-inverse;
 - ``"weighted"``: the weighted pseudo-inverse ``W^-1 J^T (J W^-1 J^T)^-1`` minimising ``u^T W u``

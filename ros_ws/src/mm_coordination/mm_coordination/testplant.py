@@ -1,6 +1,6 @@
 """In-process kinematic test plant and closed-loop runner: a test tool, not the hardware stand-in.
 
-The plant has what makes coordination matter (design.md section 4/5, simplified to kinematics):
+The plant has what makes coordination matter (docs/method.md, simplified to kinematics):
 first-order velocity lags (heavy base ~0.6 s, light arm ~0.03 s), a base dead start, the base
 acceleration limit, skid-steer slip (a true slip factor and yaw gain that differ from the
 controller's model), and base / arm blocking (velocities forced to zero). The base pose is
