@@ -1,4 +1,5 @@
-"""E1 through the real graph and in process: the two runners agree within stated tolerances, and
+"""The real graph and the in-process runner agree within stated tolerances (they call the same
+cycle objects), on E1, on E1 with the arm blocked and on another operator's E2 stream; and
 re-analysing the graph run's bag reproduces the metrics the run wrote."""
 
 from __future__ import annotations
@@ -36,6 +37,23 @@ def test_graph_and_inprocess_agree_on_e1(runs: dict) -> None:
     assert gb["subsystem"] == ib["subsystem"] == "base"
     for block in (gb, ib):  # while the base is blocked the EE error does not grow (1 mm)
         assert block["error_growth_m"] is not None and block["error_growth_m"] <= 1e-3, block
+
+
+@pytest.mark.parametrize("scenario", ["e1_arm_blocked", "e2_seed_3"])
+def test_graph_and_inprocess_agree_on_an_arm_block_and_another_operator(tmp_path: Path, scenario: str) -> None:
+    """Stated tolerances (measured: in process and on the graph within a few mm of each other;
+    an arm pressed against a slab is a contact, so the graph's extra latency shows there): both
+    runners reach the plan's end, and their RMS contour errors differ by at most 10 mm."""
+    graph = compute_metrics(run_experiment(scenario, "perceptive", tmp_path / "graph", runner="graph",
+                                           progress=lambda _: None))
+    inproc = compute_metrics(run_experiment(scenario, "perceptive", tmp_path / "inprocess", runner="inprocess",
+                                            progress=lambda _: None))
+    print(f"{scenario}: graph {graph['final_path_progress']:.3f} / {1000 * graph['rms_contour_error_m']:.2f} mm, "
+          f"in process {inproc['final_path_progress']:.3f} / {1000 * inproc['rms_contour_error_m']:.2f} mm")
+    assert abs(graph["final_path_progress"] - inproc["final_path_progress"]) <= PROGRESS_TOL, (graph, inproc)
+    assert abs(graph["rms_contour_error_m"] - inproc["rms_contour_error_m"]) <= CONTOUR_RMS_TOL_M, (graph, inproc)
+    for metrics in (graph, inproc):
+        assert metrics["completion_time_s"] is not None, metrics
 
 
 def test_analysis_of_the_bag_reproduces_the_run_metrics(runs: dict) -> None:

@@ -148,6 +148,12 @@ class ControllerConfig:
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
         lead_arm_s: Largest lead of the arm's own reference over the arm's measured progress s_a
             [m of s].
+        lead_blocked_s: The reference's lead over s* while the slower subsystem is commanded and
+            does not move (blocked) [m of s]; it grows to ``lead_max_s`` as that one follows.
+        block_min_speed: Below this commanded speed [m/s of (v, L omega), or m/s of s] a
+            subsystem is not asked to move, so not blocked.
+        block_filter_s: Time constant of the responsiveness filter [s].
+        characteristic_length_m: L weighing the base's turn rate against its speed [m].
         end_decel_s_per_s2: Deceleration of s_ref into the plan end [m/s^2 of s].
         measurement_timeout_s: Older measurements give the safe state [s].
         estimate_timeout_s: Older s* estimates give the safe state [s].
@@ -182,6 +188,10 @@ class ControllerConfig:
     lead_max_s: float = 0.03
     lead_ramp_s: float = 0.01
     lead_arm_s: float = 0.015
+    lead_blocked_s: float = 0.003
+    block_min_speed: float = 0.01
+    block_filter_s: float = 0.1
+    characteristic_length_m: float = 0.3
     end_decel_s_per_s2: float = 1.0
     measurement_timeout_s: float = 0.2
     estimate_timeout_s: float = 0.2
@@ -193,8 +203,8 @@ class ControllerConfig:
     rest_base_speed: float = 0.002
     rest_position_m: float = 0.0003
     rest_angle_rad: float = 0.002
-    rest_deadline_s: float = 1.6
-    rest_hold_s: float = 0.5
+    rest_deadline_s: float = 1.7
+    rest_hold_s: float = 0.25
     base_settle_m: float = 0.15
     base_settle_rad: float = 0.2
 
@@ -205,6 +215,10 @@ class ControllerConfig:
             "lead_max_s",
             "lead_ramp_s",
             "lead_arm_s",
+            "lead_blocked_s",
+            "block_min_speed",
+            "block_filter_s",
+            "characteristic_length_m",
             "end_decel_s_per_s2",
             "measurement_timeout_s",
             "estimate_timeout_s",
@@ -222,6 +236,8 @@ class ControllerConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         if not (math.isfinite(self.gain_arm_nullspace_per_s) and self.gain_arm_nullspace_per_s >= 0.0):
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
+        if self.lead_blocked_s > self.lead_max_s:
+            raise ValueError(f"lead_blocked_s ({self.lead_blocked_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.lead_ramp_s > self.lead_max_s:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.nullspace_every < 1:
@@ -575,6 +591,9 @@ class PerceptiveController(Controller):
         super().reset()
         self._resolver = RedundancyResolver(self.config.arm_resolver)
         self._s_ref: float | None = None
+        self._rate_ref = 0.0
+        self._s_a_prev: float | None = None
+        self._response = 1.0  # the slower subsystem's responsiveness, filtered
         self._arm_guarded = False
 
     def arm_guarded(self, guarded: bool) -> None:
@@ -611,6 +630,32 @@ class PerceptiveController(Controller):
             return self._resolver.solve(jacobian, twist, u0)
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
+
+    def _lead(self, estimate: Estimate, measurement: Measurement, dt: float) -> float:
+        """How far the reference may lead s* now [m of s]: ``lead_max_s`` while the slower subsystem
+        follows its commands, down to ``lead_blocked_s`` while it is commanded and does not move.
+
+        A lagging subsystem moves, only slower: the other may run ahead by the full lead and the
+        arm absorbs the difference. A blocked one (an obstacle, or a heavy base's dead start) does
+        not move at all: the other stops close by. The slower subsystem's responsiveness is what
+        it does over what it was last commanded: the base's measured (v, L omega) against its
+        command, the arm's measured progress rate against the reference's; low-passed over
+        ``block_filter_s`` so that a moment of stillness is no block.
+        """
+        cfg = self.config
+        length = cfg.characteristic_length_m
+        if estimate.s_b <= estimate.s_a:
+            v_cmd, w_cmd = self._base_twist(*self._u_prev[:2].tolist())
+            commanded = math.hypot(v_cmd, length * w_cmd)
+            achieved = math.hypot(float(measurement.base_velocity[0]), length * float(measurement.base_velocity[1]))
+        else:
+            commanded = self._rate_ref
+            achieved = (estimate.s_a - self._s_a_prev) / dt if self._s_a_prev is not None else commanded
+        self._s_a_prev = estimate.s_a
+        response = 1.0 if commanded < cfg.block_min_speed else min(1.0, max(0.0, achieved / commanded))
+        alpha = min(1.0, dt / cfg.block_filter_s)
+        self._response += alpha * (response - self._response)
+        return cfg.lead_blocked_s + (cfg.lead_max_s - cfg.lead_blocked_s) * self._response
 
     def _governed(self, plan: Plan, sigma: float, progress: float, lead: float,
                   dt: float) -> tuple[float, float, float, int]:
@@ -649,10 +694,12 @@ class PerceptiveController(Controller):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
         if plan.s_end <= 0.0:
             return self._hold(plan, 0.0, dt)
-        # The reference of both subsystems, held within lead_max_s of s*: it waits for the slower one.
+        # The reference of both subsystems, held within a lead of s*: it waits for the slower one.
         s_prev = self._s_ref if self._s_ref is not None else estimate.s_star
-        s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, cfg.lead_max_s, dt)
+        lead = self._lead(estimate, measurement, dt)
+        s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, lead, dt)
         self._s_ref = s_ref
+        self._rate_ref = rate_ref
         if s_ref >= plan.s_end:
             status = "end_of_plan"
         elif ratio < 1.0:
