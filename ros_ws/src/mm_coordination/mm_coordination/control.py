@@ -150,7 +150,7 @@ class ControllerConfig:
             [m of s].
         lead_blocked_s: The reference's lead over s* while the slower subsystem is commanded and
             does not move (blocked) [m of s]; it grows to ``lead_max_s`` as that one follows.
-        block_min_speed: Below this commanded speed [m/s of (v, L omega), or m/s of s] a
+        block_min_speed: Below this speed in its plan [m/s of (v, L omega), or m/s of s] a
             subsystem is not asked to move, so not blocked.
         block_filter_s: Time constant of the responsiveness filter [s].
         characteristic_length_m: L weighing the base's turn rate against its speed [m].
@@ -631,28 +631,30 @@ class PerceptiveController(Controller):
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
 
-    def _lead(self, estimate: Estimate, measurement: Measurement, dt: float) -> float:
+    def _lead(self, plan: Plan, s_ref: float, estimate: Estimate, measurement: Measurement, dt: float) -> float:
         """How far the reference may lead s* now [m of s]: ``lead_max_s`` while the slower subsystem
-        follows its commands, down to ``lead_blocked_s`` while it is commanded and does not move.
+        moves as its plan asks, down to ``lead_blocked_s`` while it does not move at all.
 
-        A lagging subsystem moves, only slower: the other may run ahead by the full lead and the
-        arm absorbs the difference. A blocked one (an obstacle, or a heavy base's dead start) does
-        not move at all: the other stops close by. The slower subsystem's responsiveness is what
-        it does over what it was last commanded: the base's measured (v, L omega) against its
-        command, the arm's measured progress rate against the reference's; low-passed over
-        ``block_filter_s`` so that a moment of stillness is no block.
+        A lagging subsystem moves, only slower: the other may run ahead and the arm absorbs the
+        difference. A blocked one (an obstacle, or a heavy base's dead start) does not move: the
+        other stops close by. The slower subsystem's responsiveness is what it does over what its
+        plan asks at the reference: the base's measured (v, L omega) against the plan's, the
+        arm's measured progress rate against the plan's pace; low-passed over ``block_filter_s``
+        so that a moment of stillness is no block. A plan that asks for no motion there (the
+        operator paused) blocks nothing.
         """
         cfg = self.config
         length = cfg.characteristic_length_m
+        i, _ = plan.segment_at(s_ref)
+        row = plan._rows[min(i + 1, len(plan) - 1)]
         if estimate.s_b <= estimate.s_a:
-            v_cmd, w_cmd = self._base_twist(*self._u_prev[:2].tolist())
-            commanded = math.hypot(v_cmd, length * w_cmd)
+            asked = math.hypot(float(row[SL_V_W.start]), length * float(row[SL_V_W.start + 1]))
             achieved = math.hypot(float(measurement.base_velocity[0]), length * float(measurement.base_velocity[1]))
         else:
-            commanded = self._rate_ref
-            achieved = (estimate.s_a - self._s_a_prev) / dt if self._s_a_prev is not None else commanded
+            asked = float(row[COL_SDOT])
+            achieved = (estimate.s_a - self._s_a_prev) / dt if self._s_a_prev is not None else asked
         self._s_a_prev = estimate.s_a
-        response = 1.0 if commanded < cfg.block_min_speed else min(1.0, max(0.0, achieved / commanded))
+        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
         alpha = min(1.0, dt / cfg.block_filter_s)
         self._response += alpha * (response - self._response)
         return cfg.lead_blocked_s + (cfg.lead_max_s - cfg.lead_blocked_s) * self._response
@@ -696,7 +698,7 @@ class PerceptiveController(Controller):
             return self._hold(plan, 0.0, dt)
         # The reference of both subsystems, held within a lead of s*: it waits for the slower one.
         s_prev = self._s_ref if self._s_ref is not None else estimate.s_star
-        lead = self._lead(estimate, measurement, dt)
+        lead = self._lead(plan, s_prev, estimate, measurement, dt)
         s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, lead, dt)
         self._s_ref = s_ref
         self._rate_ref = rate_ref

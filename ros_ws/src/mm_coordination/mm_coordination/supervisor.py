@@ -6,8 +6,8 @@ tube of 0.07 m and 0.2 rad against 0.10 m and 0.3 rad, a grace of 1.9 s against 
 robot it stops is stopped before it breaks them:
 
 - ``non_finite_command``: a command with a NaN or an infinity;
-- ``off_path``: the measured EE farther than ``tube_position_m`` or ``tube_angle_rad`` from the
-  plan's EE path (its match is tracked forwards along the plan, as the estimator's is);
+- ``off_path``: no sample of the plan's EE path within ``tube_position_m`` and ``tube_angle_rad``
+  of the measured EE (the campaign's definition; a tracked match decides in the common case);
 - ``overspeed``: the measured base faster, or turning faster, than the plan itself ever asks
   near the EE's place on it, plus a margin: a base driving on where the plan stands still;
 - ``moves_after_stop``: a command that is not exactly zero ``stop_grace_s`` after the plan
@@ -25,11 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from mm_coordination.control import Command, Measurement
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.path import matrix_from_quat, quat_from_matrix
+from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import match_ahead
 from mm_coordination.plan import ROW_SIZE, SL_P_EE_W, SL_QUAT_EE_W, SL_V_W, Plan
 
@@ -75,6 +74,12 @@ class SupervisorConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
 
 
+def _angle(quat_a: np.ndarray, quat_b: np.ndarray) -> float:
+    """The angle between two orientations given as unit quaternions [rad]."""
+    norm = float(np.linalg.norm(quat_a) * np.linalg.norm(quat_b))
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(quat_a, quat_b))) / norm)) if norm > 0.0 else math.pi
+
+
 class Supervisor:
     """Watches one plan at a time; :meth:`check` each cycle, :meth:`new_plan` when the plan changes.
 
@@ -100,6 +105,14 @@ class Supervisor:
 
     # ---------------------------------------------------------------- checks
     def _off_path(self, plan: Plan, position: np.ndarray, rotation: np.ndarray) -> bool:
+        """Whether no sample of the plan lies within the tube of the EE (position and angle at one sample).
+
+        The tracked match (forwards along the plan, as the estimator's) is tried first: it is the
+        nearest in the common case. Only when it is outside does the whole plan decide, as the
+        campaign's ``off_path`` does, so that an EE where no tracker expected it (a reversal
+        beyond the window, a measurement that jumps along the path) is off the path only when it
+        is off every part of it; the tracker then continues from the nearest sample inside.
+        """
         cfg = self.config
         quat = quat_from_matrix(rotation)
         feature = np.concatenate([position, quat])
@@ -107,10 +120,21 @@ class Supervisor:
                             max_samples=1000, ambiguity_m=0.005, tolerance_m=0.0, quat=True)
         self._s_match = match.s_best
         row = plan.at(match.s_best, self._row).row
-        if float(np.linalg.norm(row[SL_P_EE_W] - position)) > cfg.tube_position_m:
-            return True
-        angle = float(np.linalg.norm(pin.log3(matrix_from_quat(row[SL_QUAT_EE_W]) @ rotation.T)))
-        return angle > cfg.tube_angle_rad
+        if (float(np.linalg.norm(row[SL_P_EE_W] - position)) <= cfg.tube_position_m
+                and _angle(row[SL_QUAT_EE_W], quat) <= cfg.tube_angle_rad):
+            return False
+        rows = plan.rows
+        distance = np.linalg.norm(rows[:, SL_P_EE_W] - position, axis=1)
+        near = np.flatnonzero(distance <= cfg.tube_position_m)
+        if near.size:
+            # the angle between unit quaternions: 2 acos |<q1, q2>|
+            quats = rows[near, SL_QUAT_EE_W]
+            dots = np.abs(quats @ quat) / np.linalg.norm(quats, axis=1)
+            inside = near[2.0 * np.arccos(np.clip(dots, 0.0, 1.0)) <= cfg.tube_angle_rad]
+            if inside.size:
+                self._s_match = float(plan.s[inside[np.argmin(distance[inside])]])
+                return False
+        return True
 
     def _overspeed(self, plan: Plan, base_velocity: np.ndarray) -> bool:
         cfg = self.config
