@@ -165,7 +165,6 @@ def test_start_up_is_zero() -> None:
         ([0.7, 0, 0, float("inf"), 0, 0], [0, 0], "non-finite"),
         ([0.7, 0, 0], [0, 0], "too few axes"),
         ([], [], "unplugged"),
-        ([0.7, 0, 0, 0, 0, 0], [], "out of range"),
     ],
 )
 def test_bad_messages_give_zero_and_a_reason(axes, buttons, reason) -> None:
@@ -176,6 +175,24 @@ def test_bad_messages_give_zero_and_a_reason(axes, buttons, reason) -> None:
     assert reason in out.reason
     assert np.all(filt.tick(1.01).twist == 0.0)  # and it stays at zero, not the last velocity
     assert filt.rejected == (0 if reason == "unplugged" else 1)
+
+
+@pytest.mark.parametrize("deadman", ["hold", "toggle"])
+def test_empty_buttons_read_as_a_released_deadman(deadman: str) -> None:
+    """spacenav_node sends ``buttons: []`` until the first press: released, not an error."""
+    filt = TeleopFilter(raw_only(deadman=deadman, deadman_button=0))
+    out = feed(filt, [0.7, 0, 0, 0, 0, 0], buttons=())
+    assert np.all(out.twist == 0.0) and "deadman" in out.reason and filt.rejected == 0
+    out = feed(filt, [0.7, 0, 0, 0, 0, 0], buttons=(1, 0), t0=1.0)  # the first press: buttons appear
+    assert out.twist[0] > 0.0 and out.reason == ""
+    if deadman == "hold":  # and an empty list again is a release
+        assert np.all(filt.update([0.7, 0, 0, 0, 0, 0], [], 2.0).twist == 0.0)
+
+
+def test_a_button_list_too_short_for_the_deadman_is_bad() -> None:
+    filt = TeleopFilter(raw_only(deadman="hold", deadman_button=2))
+    out = filt.update([0.7, 0, 0, 0, 0, 0], [1, 1], 0.0)
+    assert np.all(out.twist == 0.0) and "out of range" in out.reason and filt.rejected == 1
 
 
 def test_nan_stream_after_forward_command_never_keeps_velocity() -> None:

@@ -4,8 +4,9 @@ Joy axes follow the spacenav driver: ``[lin x, lin y, lin z, ang x, ang y, ang z
 so that the real range is about +-0.7; the driver repeats zeros while the puck is still and sends
 nothing when no device is present. The pipeline, per output axis ``k``:
 
-1. validate the message (enough axes, all finite, the deadman button present): a bad message gives
-   a zero twist and a reason;
+1. validate the message (enough axes, all finite, the deadman button present, or no button at all:
+   spacenav_node's empty ``buttons`` before the first press read as every button up): a bad
+   message gives a zero twist and a reason;
 2. ``a = sign_k * axes[axis_map[k]]``, clamped to ``+-full_deflection`` (a 1.4 becomes full);
 3. deadband with rescaling: ``n = sign(a) (|a| - deadband) / (full_deflection - deadband)`` in [-1, 1];
 4. optional dominant-axis filter: only the largest ``|n|`` survives;
@@ -232,7 +233,9 @@ class TeleopFilter:
             return "axis is not a number"
         if not all(math.isfinite(v) for v in values):
             return "non-finite axis (NaN or inf)"
-        if cfg.deadman != "none" and cfg.deadman_button >= len(buttons):
+        # spacenav_node sends an empty ``buttons`` until the first press: no button is down yet,
+        # which reads as a released deadman below, not as a bad message.
+        if cfg.deadman != "none" and 0 < len(buttons) <= cfg.deadman_button:
             return f"deadman button {cfg.deadman_button} out of range ({len(buttons)} buttons)"
         return None
 
@@ -241,7 +244,7 @@ class TeleopFilter:
         if cfg.deadman == "none":
             self._enabled = True
             return
-        down = bool(buttons[cfg.deadman_button])
+        down = bool(buttons[cfg.deadman_button]) if len(buttons) > cfg.deadman_button else False
         if cfg.deadman == "hold":
             self._enabled = down
         elif down and not self._button_was_down:
