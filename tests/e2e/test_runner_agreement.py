@@ -59,6 +59,6 @@ def test_graph_runner_waits_for_every_sim_time_node_and_the_recorder() -> None:
     on_clock = [spec.name for spec in rest.enabled_nodes if spec.use_sim_time]
     assert on_clock and "pybullet_sim" not in on_clock
     params = dict(sim.node("pybullet_sim").parameters)
-    assert params["start_clock_subscribers"] == len(on_clock) + 1
+    assert params["start_clock_subscribers"] == len(on_clock) + 2  # the recorder on sim time: 2
     assert params["real_time_factor"] == 2.0
     assert dict(rest.node("motion_plan").parameters)["rate_hz"] == 25.0

@@ -74,7 +74,8 @@ def _configs(run: GraphRun) -> tuple[Any, Any]:
     sim_nodes = [n for n in nodes if n["name"] == SIM_NODE]
     for node in sim_nodes:
         node["parameters"]["real_time_factor"] = float(run.real_time_factor)
-        node["parameters"].setdefault("start_clock_subscribers", on_sim_time + 1)
+        # + 2: the recorder runs on sim time (its clock and its recording of /clock)
+        node["parameters"].setdefault("start_clock_subscribers", on_sim_time + 2)
     sim = parse_graph_config({"graph": {**data["graph"], "name": "stand-in", "nodes": sim_nodes}}, source)
     return rest, sim
 
@@ -122,7 +123,8 @@ def _wait_for_sim_time(duration_s: float, wall_timeout_s: float, graphs: list[Gr
 def _start_recorder(bag_dir: Path, log_path: Path) -> subprocess.Popen:
     log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(
-        [sys.executable, "-m", "mm_bringup.recorder", "--out", str(bag_dir)],
+        # on sim time: receive times and header stamps on one clock
+        [sys.executable, "-m", "mm_bringup.recorder", "--out", str(bag_dir), "--use-sim-time"],
         stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True,
     )
 

@@ -10,12 +10,14 @@ it are honoured, e.g. the ``__node`` remapping).
   reliable, transient-local if every publisher is (latched topics such as ``/mm/plan`` then
   deliver their history to the recorder). The publishers' offered QoS go into the metadata.
 - Messages are stamped with their receive time [ns] (system time, or ROS time with
-  ``--use-sim-time``).
+  ``--use-sim-time``: record a simulated run on sim time, so that receive times and header stamps
+  are on one clock and plots by either line up). Chunks are zstd-compressed.
 - SIGINT and SIGTERM set a flag; the spin loop ends, pending messages are drained and the
   writer is closed normally (MCAP summary, footer, metadata.yaml). The rosbags ``with`` block
   is not used, since rosbags aborts the bag when the block exits by an exception.
 - SIGKILL: the MCAP chunk being filled is lost, nothing else. Chunks are closed and flushed to
-  the OS every ``chunk_kib`` KiB or ``flush_period_s`` seconds, whichever comes first;
+  the OS every ``chunk_kib`` KiB (mcap's chunking) or ``flush_period_s`` seconds (mcap's
+  ``Writer.flush``), whichever comes first;
   ``scripts/mm recover DIR`` rebuilds a readable bag from what is on disk.
 - An existing output path is an error (exit code 2); nothing is overwritten.
 """
@@ -31,12 +33,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness
 from rosbags.interfaces import QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.typesys import Stores, get_typestore
 
-from mm_bringup.recover import BagError
+from mm_bringup.mcapbag import BagError, McapBagWriter
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -55,6 +55,7 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     "/mm/ee_twist_desired",
     "/cmd_vel",
     "/arm/joint_velocity_command",
+    "/joint_group_velocity_controller/commands",
     "/joint_states",
     "/odom",
     "/ground_truth/odom",
@@ -65,14 +66,29 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     "/mm/ee_pose_measured",
     "/mm/status",
     "/mm/controller/state",
+    "/mm/controller/last_s_star",
+    "/mm/motion_plan/status",
+    "/mm/perceptive_reference/status",
     "/mm/teleop/status",
     "/mm/teleop/active",
+    "/mm/markers",
+    "/robot_description",
     "/sim/status",
+    "/sim/obstacles",
     "/diagnostics",
+    "/rosout",
 )
+#: Topics that stay absolute under ``--namespace`` (one per domain, by ROS convention).
+GLOBAL_TOPICS: tuple[str, ...] = ("/diagnostics", "/rosout")
 
 #: Never recorded with ``--all`` (ROS infrastructure).
-EXCLUDED_WITH_ALL: tuple[str, ...] = ("/rosout", "/parameter_events")
+EXCLUDED_WITH_ALL: tuple[str, ...] = ("/parameter_events",)
+
+
+def namespaced(topics: tuple[str, ...], namespace: str) -> tuple[str, ...]:
+    """The graph's topics as a robot in ``namespace`` (``/robot1``) publishes them."""
+    namespace = namespace.rstrip("/")
+    return tuple(t if t in GLOBAL_TOPICS or not namespace else namespace + t for t in topics)
 
 
 @dataclass(frozen=True)
@@ -142,85 +158,8 @@ class TopicStats:
     written: int = 0
 
 
-class ChunkedBagWriter:
-    """A rosbags MCAP writer whose chunks are closed and flushed early.
-
-    rosbags 0.11.9 closes an MCAP chunk only past 1 MiB and never flushes the file before
-    ``close()``; this wrapper closes the pending chunk once it holds ``chunk_bytes`` or on
-    :meth:`flush`, and flushes the file to the OS, so a killed process loses one chunk at most.
-    It relies on two attributes of rosbags' ``McapWriter`` (``chunk``, ``close_chunk``), checked
-    at :meth:`open`.
-
-    Args:
-        path: Bag directory to create.
-        chunk_bytes: Chunk size [bytes].
-        version: rosbag2 metadata version (8 or 9).
-    """
-
-    def __init__(self, path: Path, chunk_bytes: int = 128 * 1024, version: int = 9) -> None:
-        self.path = Path(path)
-        self.chunk_bytes = chunk_bytes
-        if self.path.exists():
-            raise BagError(f"{self.path}: output path exists already; not overwriting")
-        self._writer = Writer(self.path, version=version, storage_plugin=StoragePlugin.MCAP)  # type: ignore[arg-type]
-        self._typestore = get_typestore(Stores.ROS2_JAZZY)
-        self._storage: Any = None
-
-    @property
-    def typestore(self) -> Any:
-        """The ROS 2 Jazzy type store that supplies message definitions."""
-        return self._typestore
-
-    def open(self) -> None:
-        """Create the directory and the MCAP file.
-
-        Raises:
-            BagError: the path appeared meanwhile, or rosbags is not the expected version.
-        """
-        try:
-            self._writer.open()
-        except WriterError as error:
-            raise BagError(f"{self.path}: {error}") from error
-        storage = self._writer.storage
-        if not (hasattr(storage, "chunk") and hasattr(storage, "close_chunk") and hasattr(storage, "bio")):
-            self._writer.abort()
-            raise BagError(f"{self.path}: this rosbags version has no MCAP chunk control (need 0.11.x)")
-        self._storage = storage
-
-    def knows(self, msgtype: str) -> bool:
-        """Whether the type store has a definition of ``msgtype``."""
-        return msgtype in self._typestore.types
-
-    def add_connection(self, topic: str, msgtype: str, qos: list[Qos]) -> Connection:
-        """Register a topic (message definition from the Jazzy type store)."""
-        try:
-            return self._writer.add_connection(topic, msgtype, typestore=self._typestore,
-                                               offered_qos_profiles=qos)
-        except WriterError as error:
-            raise BagError(f"{self.path}: topic {topic}: {error}") from error
-
-    def write(self, connection: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
-        """Append one serialized message; closes the chunk when it is full."""
-        self._writer.write(connection, timestamp_ns, data)
-        if self._storage.chunk.bio.tell() >= self.chunk_bytes:
-            self.flush()
-
-    def flush(self) -> None:
-        """Close the pending chunk (if it holds a message) and flush the file to the OS."""
-        if self._storage is None or not self._storage.chunk.msgs:
-            return
-        self._storage.close_chunk()
-        self._storage.bio.flush()
-
-    def close(self) -> None:
-        """Write the summary, footer and metadata.yaml."""
-        if self._storage is None:
-            return
-        self._storage = None
-        try:
-            self._writer.close()
-        except (WriterError, OSError) as error:
-            raise BagError(f"{self.path}: closing the bag failed: {error}") from error
+#: The recorder's bag writer (zstd chunks, flushed early; public mcap APIs only).
+ChunkedBagWriter = McapBagWriter
 
 
 def qos_to_rosbags(profile: Any) -> Qos:
@@ -258,7 +197,7 @@ def import_message_class(msgtype: str) -> type:
         raise BagError(f"message type {msgtype} is not installed: {error}") from error
 
 
-def _build_node(config: RecorderConfig, bag: ChunkedBagWriter, node: Any) -> Any:
+def _build_node(config: RecorderConfig, bag: McapBagWriter, node: Any) -> Any:
     """Attach discovery and recording to an rclpy node; returns the stats table."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -344,7 +283,7 @@ def record(config: RecorderConfig, ros_args: list[str] | None = None, node_name:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    bag = ChunkedBagWriter(config.out, chunk_bytes=config.chunk_kib * 1024)
+    bag = McapBagWriter(config.out, chunk_bytes=config.chunk_kib * 1024)
     stop = {"flag": False}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -404,7 +343,9 @@ def _summary(config: RecorderConfig, stats: dict[str, TopicStats]) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``mm record`` and of the ``recorder`` executable."""
     parser.add_argument("topics", nargs="*", help="topics to record (default: every graph topic)")
-    parser.add_argument("--out", "-o", type=Path, default=None, help="bag directory to create (must not exist)")
+    parser.add_argument("--out", "-o", type=Path, required=True, help="bag directory to create (must not exist)")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="record the graph topics of the robot in namespace NS (e.g. /robot1)")
     parser.add_argument("--all", action="store_true", dest="all_topics", help="record every topic that appears")
     parser.add_argument("--chunk-kib", type=int, default=128, help="MCAP chunk size [KiB] (default 128)")
     parser.add_argument("--flush-period", type=float, default=1.0,
@@ -415,12 +356,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
     """``mm record``: 0 on success, 2 on a bad argument or an existing output."""
-    if args.out is None:
+    if args.out is None:  # argparse requires it; a caller of run() may still leave it out
         print("mm record: --out DIR is required", file=sys.stderr)
         return 2
     try:
+        topics = tuple(args.topics) or namespaced(DEFAULT_TOPICS, getattr(args, "namespace", "") or "")
         config = RecorderConfig(
-            out=args.out, topics=tuple(args.topics) or DEFAULT_TOPICS, all_topics=args.all_topics,
+            out=args.out, topics=topics, all_topics=args.all_topics,
             chunk_kib=args.chunk_kib, flush_period_s=args.flush_period, use_sim_time=args.use_sim_time,
             duration_s=args.duration)
         if config.out.exists():

@@ -25,9 +25,10 @@ from pathlib import Path
 from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from mm_bringup.mcapbag import BagError, McapBagWriter
 
 __all__ = [
     "BagError",
@@ -37,12 +38,6 @@ __all__ = [
     "recover_bag",
     "run",
 ]
-
-BAG_VERSION = 9  # rosbag2 metadata version written (Jazzy reads 8 and 9)
-
-
-class BagError(Exception):
-    """A bag could not be written, read or recovered; the message names the path."""
 
 
 @dataclass
@@ -161,11 +156,8 @@ def recover_bag(bag: Path | str, out: Path | str | None = None) -> RecoveryRepor
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     connections: dict[int, object] = {}
-    writer = Writer(output, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-    try:
-        writer.open()
-    except WriterError as error:
-        raise BagError(f"{output}: cannot create the recovered bag: {error}") from error
+    writer = McapBagWriter(output, typestore=typestore)
+    writer.open()
     try:
         for record in _iter_complete_records(source, report):
             if isinstance(record, Schema):
@@ -182,10 +174,8 @@ def recover_bag(bag: Path | str, out: Path | str | None = None) -> RecoveryRepor
                 writer.write(conn, record.log_time, record.data)
                 topic = channels[record.channel_id].topic
                 report.messages[topic] = report.messages.get(topic, 0) + 1
-    except Exception:
-        writer.abort()
-        raise
-    writer.close()
+    finally:
+        writer.close()
     if report.chunks == 0:
         raise BagError(
             f"{source}: no complete chunk found (the recorder was killed before its first flush); "
@@ -194,7 +184,7 @@ def recover_bag(bag: Path | str, out: Path | str | None = None) -> RecoveryRepor
     return report
 
 
-def _connect(writer: Writer, typestore, channel_id: int, channels: dict, schemas: dict,  # noqa: ANN001
+def _connect(writer: McapBagWriter, typestore, channel_id: int, channels: dict, schemas: dict,  # noqa: ANN001
              report: RecoveryReport):  # noqa: ANN202
     channel = channels.get(channel_id)
     if channel is None:
@@ -218,14 +208,7 @@ def _connect(writer: Writer, typestore, channel_id: int, channels: dict, schemas
         if channel.topic not in report.skipped_topics:
             report.skipped_topics.append(channel.topic)
         return None
-    return writer.add_connection(
-        channel.topic,
-        schema.name,
-        msgdef=msgdef,
-        rihs01=rihs01,
-        serialization_format=channel.message_encoding or "cdr",
-        offered_qos_profiles=_qos_of(channel),
-    )
+    return writer.add_connection(channel.topic, schema.name, _qos_of(channel), msgdef=msgdef, digest=rihs01)
 
 
 def _types_from_msgdef(msgdef: str, name: str) -> dict:
