@@ -32,7 +32,8 @@ def _write(tmp_path: Path, graph: dict, name: str = "graph.yaml") -> Path:
 def test_shipped_configs_load() -> None:
     sim = load_graph_config(SHARE / "config" / "graph_sim.yaml")
     assert [n.name for n in sim.nodes] == ["pybullet_sim", "spaceball_teleop", "motion_plan",
-                                           "perceptive_reference", "coordination_controller", "joy_player"]
+                                           "perceptive_reference", "coordination_controller", "robot_view",
+                                           "joy_player"]
     assert all(n.use_sim_time for n in sim.nodes)
     assert sim.node("coordination_controller").module == "mm_coordination.nodes.coordination_controller"
     real = load_graph_config(SHARE / "config" / "graph_real.yaml")
@@ -40,7 +41,30 @@ def test_shipped_configs_load() -> None:
     assert "pybullet_sim" not in names and "joy_player" not in names
     assert not any(n.use_sim_time for n in real.nodes)
     remaps = dict(real.node("coordination_controller").remappings)
-    assert set(remaps) == {"/cmd_vel", "/odom", "/arm/joint_velocity_command"}
+    assert set(remaps) == {"cmd_vel", "odom", "arm/joint_velocity_command"}  # relative: namespaces work
+    assert dict(real.node("coordination_controller").parameters)["base_command"] == "twist"
+    ros2_control = load_graph_config(SHARE / "config" / "graph_real_ros2_control.yaml")
+    controller = dict(ros2_control.node("coordination_controller").parameters)
+    assert (controller["base_command"], controller["arm_command"]) == ("twist_stamped", "float64_array")
+    assert dict(ros2_control.node("coordination_controller").remappings)["cmd_vel"] == "diff_drive_controller/cmd_vel"
+    for config in (sim, real, ros2_control):  # every remapping relative, so --namespace moves it
+        assert not any(a.startswith("/") or b.startswith("/") for n in config.nodes for a, b in n.remappings)
+
+
+def test_namespace_and_joy_options() -> None:
+    from mm_bringup.launcher import apply_options
+
+    sim = load_graph_config(SHARE / "config" / "graph_sim.yaml")
+    moved = apply_options(sim, "/robot1/", "none")
+    assert {n.namespace for n in moved.nodes} == {"/robot1"}
+    assert "joy_player" not in {n.name for n in moved.enabled_nodes}
+    ros = node_command(moved.node("coordination_controller"))
+    assert "__ns:=/robot1" in ros and "/clock:=/robot1/clock" in ros  # its stand-in's clock
+    assert inline_params_yaml(moved.node("coordination_controller")).startswith("/robot1/coordination_controller:")
+    assert launch_node_kwargs(moved.node("motion_plan"))["namespace"] == "/robot1"
+    assert apply_options(sim, None, "player") == sim
+    with pytest.raises(GraphConfigError, match="not an absolute ROS namespace"):
+        apply_options(sim, "robot1", "player")
 
 
 def test_translation_to_command_line(tmp_path: Path) -> None:

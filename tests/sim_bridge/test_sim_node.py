@@ -70,7 +70,7 @@ class Probe:
         self.cmd_vel = n.create_publisher(Twist, "/cmd_vel", 10)
         self.arm_js = n.create_publisher(JointState, "/arm/joint_velocity_command", 10)
         self.arm_array = n.create_publisher(Float64MultiArray,
-                                            "/joint_group_velocity_controller/command", 10)
+                                            "/joint_group_velocity_controller/commands", 10)
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float = 30.0,
                    every: Callable[[], None] | None = None) -> bool:

@@ -33,6 +33,7 @@ setup(
         "console_scripts": [
             "joy_player = mm_bringup.joy_player:main",
             "recorder = mm_bringup.recorder:main",
+            "robot_view = mm_bringup.robot_view:main",
             "mm = mm_bringup.cli:main",
         ],
     },

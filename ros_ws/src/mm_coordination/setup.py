@@ -35,6 +35,7 @@ setup(
             "motion_plan = mm_coordination.nodes.motion_plan:main",
             "perceptive_reference = mm_coordination.nodes.perceptive_reference:main",
             "coordination_controller = mm_coordination.nodes.coordination_controller:main",
+            "arm_command_guard = mm_coordination.nodes.arm_command_guard:main",
         ],
     },
 )

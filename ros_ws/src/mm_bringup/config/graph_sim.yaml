@@ -32,24 +32,30 @@ graph:
       module: mm_coordination.nodes.motion_plan
       required: true
       remappings:
-        /odom: /ground_truth/odom   # base measurement: see the note at the top
+        odom: ground_truth/odom     # base measurement: see the note at the top
     - name: perceptive_reference
       package: mm_coordination
       executable: perceptive_reference
       module: mm_coordination.nodes.perceptive_reference
       required: true
       remappings:
-        /odom: /ground_truth/odom   # base measurement: see the note at the top
+        odom: ground_truth/odom     # base measurement: see the note at the top
     - name: coordination_controller
       package: mm_coordination
       executable: coordination_controller
       module: mm_coordination.nodes.coordination_controller
       required: true
       remappings:
-        /odom: /ground_truth/odom   # base measurement: see the note at the top
+        odom: ground_truth/odom     # base measurement: see the note at the top
       parameters:
         method: perceptive    # perceptive | perceptive_paper | traditional
-    - name: joy_player
+    - name: robot_view        # robot_description + live markers for RViz / Foxglove (mm/markers, odom frame)
+      package: mm_bringup
+      executable: robot_view
+      module: mm_bringup.robot_view
+      remappings:
+        odom: ground_truth/odom     # draw the true base pose
+    - name: joy_player        # `scripts/mm graph --joy none` leaves it out: your spaceball drives the robot
       package: mm_bringup
       executable: joy_player
       module: mm_bringup.joy_player

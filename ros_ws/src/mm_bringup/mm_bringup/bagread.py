@@ -11,8 +11,10 @@ topic                         type                         use
 ``/ground_truth/odom``        nav_msgs/Odometry            true base pose (else ``/odom``)
 ``/odom``                     nav_msgs/Odometry            base pose when no ground truth
 ``/mm/plan``                  std_msgs/Float64MultiArray   reference path chunks (required)
-``/cmd_vel``                  geometry_msgs/Twist          base command (unstamped)
-``/arm/joint_velocity_command`` sensor_msgs/JointState     arm command, velocity by name
+``/cmd_vel``                  geometry_msgs/Twist          base command (or TwistStamped)
+``/arm/joint_velocity_command`` sensor_msgs/JointState     arm command, velocity by name (else
+                                                           ``/joint_group_velocity_controller/commands``,
+                                                           Float64MultiArray in arm joint order)
 ``/mm/perceptive_reference``  std_msgs/Float64MultiArray   s*, s_b, s_a (labelled fields)
 ``/mm/ee_pose_desired``       geometry_msgs/PoseStamped    the controller's target
 ``/sim/status``               diagnostic_msgs/DiagnosticArray  ``base_blocked``/``arm_blocked``
@@ -75,6 +77,7 @@ GROUND_TRUTH_TOPIC = "/ground_truth/odom"
 ODOM_TOPIC = "/odom"
 CMD_VEL_TOPIC = "/cmd_vel"
 ARM_COMMAND_TOPIC = "/arm/joint_velocity_command"
+ARM_ARRAY_COMMAND_TOPIC = "/joint_group_velocity_controller/commands"
 PERCEPTIVE_REFERENCE_TOPIC = "/mm/perceptive_reference"
 EE_DESIRED_TOPIC = "/mm/ee_pose_desired"
 PLAN_TOPIC = "/mm/plan"
@@ -123,7 +126,9 @@ def read_run_info(bag_dir: Path) -> dict[str, Any]:
     return {}
 
 
-def _load_messages(bag: Path, topics: tuple[str, ...]) -> tuple[dict[str, list[_Message]], set[str]]:
+def _load_messages(bag: Path, topics: tuple[str, ...], namespace: str = ""
+                   ) -> tuple[dict[str, list[_Message]], set[str]]:
+    """Messages of ``topics`` (in ``namespace``) by topic name without the namespace."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -134,9 +139,11 @@ def _load_messages(bag: Path, topics: tuple[str, ...]) -> tuple[dict[str, list[_
     try:
         with AnyReader([bag], default_typestore=typestore) as reader:
             present = {c.topic for c in reader.connections}
-            wanted = [c for c in reader.connections if c.topic in topics]
+            names = {namespace + topic: topic for topic in topics}
+            wanted = [c for c in reader.connections if c.topic in names]
             for connection, timestamp, raw in reader.messages(connections=wanted):
-                out[connection.topic].append(_Message(int(timestamp), reader.deserialize(raw, connection.msgtype)))
+                out[names[connection.topic]].append(
+                    _Message(int(timestamp), reader.deserialize(raw, connection.msgtype)))
     except BagReadError:
         raise
     except Exception as error:  # noqa: BLE001 - rosbags raises several unrelated types
@@ -244,14 +251,21 @@ def _base_pose(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.nda
 def _commands_base(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.ndarray:
     if not messages:
         return np.full((t.size, 2), np.nan)
-    times = np.array([clock(m.receive_ns) for m in messages])
-    rows = np.array([[m.msg.linear.x, m.msg.angular.z] for m in messages], dtype=float)
+    times = np.array([clock.stamp_or_receive(m) if hasattr(m.msg, "twist") else clock(m.receive_ns)
+                      for m in messages])
+    twists = [m.msg.twist if hasattr(m.msg, "twist") else m.msg for m in messages]  # TwistStamped or Twist
+    rows = np.array([[tw.linear.x, tw.angular.z] for tw in twists], dtype=float)
     return _zero_order_hold(*_sorted_unique(times, rows), t)
 
 
 def _commands_arm(messages: list[_Message], clock: _Clock, t: np.ndarray, arm_joints: tuple[str, ...]) -> np.ndarray:
     times, rows = [], []
     for m in messages:
+        if not hasattr(m.msg, "name"):  # Float64MultiArray (ros2_control), arm joint order, unstamped
+            if len(m.msg.data) == len(arm_joints):
+                times.append(clock(m.receive_ns))
+                rows.append([float(v) for v in m.msg.data])
+            continue
         velocity = dict(zip(m.msg.name, m.msg.velocity))
         if not velocity:
             continue
@@ -520,7 +534,7 @@ def _pinocchio_fk() -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
 
 
 def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | None = None,
-             fk: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> RunLog:
+             fk: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None, namespace: str = "") -> RunLog:
     """Rebuild the run log of a recorded run from its bag.
 
     Args:
@@ -529,6 +543,7 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
         method: Control method; from ``run.json``, else ``""``, when None.
         fk: EE forward kinematics ``(base_pose (3,), q_arm (7,)) -> (7,)`` pose; the description's
             when None.
+        namespace: The robot's namespace in the bag (``/robot1``: its topics are ``/robot1/...``).
 
     Returns:
         The run log on the ``/joint_states`` time base.
@@ -542,8 +557,8 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
     bag = Path(bag_dir)
     topics = (JOINT_STATES_TOPIC, GROUND_TRUTH_TOPIC, ODOM_TOPIC, CMD_VEL_TOPIC, ARM_COMMAND_TOPIC,
               PERCEPTIVE_REFERENCE_TOPIC, EE_DESIRED_TOPIC, PLAN_TOPIC, SIM_STATUS_TOPIC, CONTROLLER_STATUS_TOPIC,
-              CONTROLLER_STATE_TOPIC, CLOCK_TOPIC)
-    messages, _ = _load_messages(bag, topics)
+              CONTROLLER_STATE_TOPIC, CLOCK_TOPIC, ARM_ARRAY_COMMAND_TOPIC)
+    messages, _ = _load_messages(bag, topics, namespace.rstrip("/"))
     arm_joints = tuple(robot_params().arm_joints)
 
     joint_msgs = _require(messages, JOINT_STATES_TOPIC, bag, "arm joint positions for the EE pose")
@@ -571,7 +586,8 @@ def read_bag(bag_dir: Path | str, scenario: str | None = None, method: str | Non
             ref_s=ref_s, ref_t=ref_t, ref_pose=ref_pose,
             ee_pose_desired=_desired_pose(messages.get(EE_DESIRED_TOPIC, []), clock, t),
             cmd_base=_commands_base(messages.get(CMD_VEL_TOPIC, []), clock, t),
-            cmd_arm=_commands_arm(messages.get(ARM_COMMAND_TOPIC, []), clock, t, arm_joints),
+            cmd_arm=_commands_arm(messages.get(ARM_COMMAND_TOPIC) or messages.get(ARM_ARRAY_COMMAND_TOPIC, []),
+                                  clock, t, arm_joints),
             s_star=perceptive["s_star"], s_b=perceptive["s_b"], s_a=perceptive["s_a"],
             s_ref=(_controller_state_s_ref(messages[CONTROLLER_STATE_TOPIC], clock, t, offsets)
                    if messages.get(CONTROLLER_STATE_TOPIC)

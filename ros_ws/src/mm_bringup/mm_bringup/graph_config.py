@@ -5,6 +5,7 @@ Read by the project launcher (:mod:`mm_bringup.launcher`, ``scripts/mm graph``) 
 
     graph:
       name: sim                    # shown in status lines
+      namespace: /robot1           # every node's namespace (default: the root, /)
       use_sim_time: true           # default of every node
       ready_timeout: 30.0          # s, to see every node in the ROS graph
       stop_timeout: 5.0            # s, SIGINT → SIGTERM → SIGKILL escalation step
@@ -24,6 +25,10 @@ Read by the project launcher (:mod:`mm_bringup.launcher`, ``scripts/mm graph``) 
           respawn_delay: 1.0                     # s
           enabled: true                          # false: listed but not started
 
+Every node uses relative topic names, so ``namespace`` moves the whole graph (``-r __ns:=NS`` on each
+node): two robots share a domain under two namespaces. A namespaced node on sim time also gets
+``-r /clock:=NS/clock``: a namespaced stand-in publishes its own robot's ``NS/clock``.
+
 Relative ``params_files`` are looked up in the package's share directory (colcon install, pip
 install, or the source tree for editable installs).
 """
@@ -36,7 +41,7 @@ import math
 import re
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,11 +61,12 @@ __all__ = [
 ]
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_NAMESPACE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)*$")
 _MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _TOPIC = re.compile(r"^[~/A-Za-z_][A-Za-z0-9_/~{}]*$")
 _NODE_KEYS = {"name", "package", "executable", "module", "parameters", "params_files", "remappings",
               "arguments", "env", "use_sim_time", "required", "respawn", "respawn_delay", "enabled"}
-_GRAPH_KEYS = {"name", "use_sim_time", "ready_timeout", "stop_timeout", "nodes"}
+_GRAPH_KEYS = {"name", "namespace", "use_sim_time", "ready_timeout", "stop_timeout", "nodes"}
 
 
 class GraphConfigError(ValueError):
@@ -86,6 +92,7 @@ class NodeSpec:
         respawn: The node is restarted when it dies.
         respawn_delay_s: Wait before a restart [s].
         enabled: False: the node is not started.
+        namespace: The node's namespace, absolute ("" = the root).
     """
 
     name: str
@@ -102,8 +109,12 @@ class NodeSpec:
     respawn: bool = False
     respawn_delay_s: float = 1.0
     enabled: bool = True
+    namespace: str = ""
 
     def __post_init__(self) -> None:
+        if not _NAMESPACE.match(self.namespace):
+            raise GraphConfigError(f"node {self.name}: namespace {self.namespace!r} is not an absolute ROS "
+                                   "namespace (/a/b)")
         if not _NAME.match(self.name):
             raise GraphConfigError(f"node name {self.name!r} is not a valid ROS node name")
         if not _NAME.match(self.package):
@@ -148,6 +159,27 @@ class GraphConfig:
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):
                 raise GraphConfigError(f"{where}: graph.{key[:-2]}: {value} must be > 0 s")
+
+    def with_namespace(self, namespace: str) -> GraphConfig:
+        """The same graph with every node in ``namespace`` (absolute, e.g. ``/robot1``; "" = root).
+
+        Raises:
+            GraphConfigError: not an absolute namespace.
+        """
+        namespace = namespace.rstrip("/")
+        if not _NAMESPACE.match(namespace):
+            raise GraphConfigError(f"namespace {namespace!r} is not an absolute ROS namespace (/a/b)")
+        return replace(self, nodes=tuple(replace(n, namespace=namespace) for n in self.nodes))
+
+    def with_enabled(self, name: str, enabled: bool) -> GraphConfig:
+        """The same graph with node ``name`` enabled or not.
+
+        Raises:
+            KeyError: no such node.
+        """
+        self.node(name)
+        return replace(self, nodes=tuple(replace(n, enabled=enabled) if n.name == name else n
+                                         for n in self.nodes))
 
     @property
     def enabled_nodes(self) -> tuple[NodeSpec, ...]:
@@ -314,7 +346,11 @@ def parse_graph_config(data: Any, source: Path | str = "<graph>") -> GraphConfig
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise GraphConfigError(f"{source}: graph.{key} must be a number of seconds")
         timeouts[key + "_s"] = float(value)
+    namespace = graph.get("namespace", "")
+    if not isinstance(namespace, str) or not _NAMESPACE.match(namespace.rstrip("/")):
+        raise GraphConfigError(f"{source}: graph.namespace {namespace!r} is not an absolute ROS namespace (/a/b)")
     nodes = tuple(_parse_node(e, i, {"use_sim_time": use_sim_time}, source) for i, e in enumerate(nodes_raw))
+    nodes = tuple(replace(n, namespace=namespace.rstrip("/")) for n in nodes)
     try:
         return GraphConfig(nodes=nodes, name=str(graph.get("name", source.stem)), source=source, **timeouts)
     except GraphConfigError:
@@ -352,6 +388,10 @@ def ros_arguments(node: NodeSpec, inline_params_file: Path | None = None) -> lis
     """
     args = ["--ros-args", "-r", f"__node:={node.name}",
             "-p", f"use_sim_time:={'true' if node.use_sim_time else 'false'}"]
+    if node.namespace:
+        args += ["-r", f"__ns:={node.namespace}"]
+        if node.use_sim_time:  # this robot's stand-in publishes <ns>/clock
+            args += ["-r", f"/clock:={node.namespace}/clock"]
     for path in node.params_files:
         args += ["--params-file", str(path)]
     if inline_params_file is not None:
@@ -373,7 +413,7 @@ def inline_params_yaml(node: NodeSpec) -> str:
         for part in parts[:-1]:
             level = level.setdefault(part, {})
         level[parts[-1]] = value
-    return yaml.safe_dump({f"/{node.name}": {"ros__parameters": nested}}, sort_keys=False)
+    return yaml.safe_dump({f"{node.namespace}/{node.name}": {"ros__parameters": nested}}, sort_keys=False)
 
 
 def write_inline_params(node: NodeSpec, directory: Path) -> Path | None:
@@ -410,8 +450,10 @@ def launch_node_kwargs(node: NodeSpec) -> dict[str, Any]:
         "package": node.package,
         "executable": node.executable,
         "name": node.name,
+        "namespace": node.namespace,
         "parameters": params,
-        "remappings": list(node.remappings),
+        "remappings": list(node.remappings) + (
+            [("/clock", f"{node.namespace}/clock")] if node.namespace and node.use_sim_time else []),
         "arguments": list(node.arguments),
         "output": "screen",
         "respawn": node.respawn,

@@ -115,7 +115,7 @@ def _node_class():  # noqa: ANN202 - defined lazily so importing this module nee
             self.published = 0
             self.finished = False
             self._t0_ns: int | None = None
-            self._pub = self.create_publisher(Joy, "/spacenav/joy", 10)
+            self._pub = self.create_publisher(Joy, "spacenav/joy", 10)
             self._timer = self.create_timer(1.0 / self.config.rate_hz, self._tick)
             source = self.config.file or f"{self.config.profile} {dict(self.config.profile_params)}"
             self.get_logger().info(

@@ -41,6 +41,7 @@ from mm_bringup.graph_config import (
 __all__ = ["Graph", "GraphError", "NodeProcess", "add_arguments", "default_config_path", "run"]
 
 _PR_SET_PDEATHSIG = 1
+JOY_PLAYER = "joy_player"  # the node that `mm graph --joy none` leaves out
 
 
 class GraphError(RuntimeError):
@@ -196,10 +197,11 @@ class Graph:
         return elapsed
 
     def visible_nodes(self) -> set[str]:
-        """Names of graph nodes currently seen in the ROS graph."""
+        """Names of graph nodes currently seen in the ROS graph, in their namespace (another robot's
+        node of the same name, under another namespace, does not count)."""
         observer = self._observer_node()
-        names = {name for name, _namespace in observer.get_node_names_and_namespaces()}
-        return names & set(self.nodes)
+        seen = {(namespace.rstrip("/"), name) for name, namespace in observer.get_node_names_and_namespaces()}
+        return {name for name, entry in self.nodes.items() if (entry.spec.namespace, name) in seen}
 
     def _observer_node(self) -> Any:
         if self._observer is None:
@@ -322,12 +324,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None, help="graph YAML (default: config/graph_sim.yaml)")
     parser.add_argument("--log-dir", type=Path, default=None, help="per-node logs (default: a new temp dir)")
     parser.add_argument("--ready-timeout", type=float, default=None, help="time allowed to come up [s]")
+    parser.add_argument("--namespace", default=None, metavar="NS",
+                        help="start every node in namespace NS, e.g. /robot1 (default: the config's, else /)")
+    parser.add_argument("--joy", choices=("player", "none"), default="player",
+                        help="'player': the graph's Joy player drives it (default); 'none': no Joy player, "
+                             "so your spaceball (spacenav_node on spacenav/joy) drives it")
+
+
+def apply_options(config: GraphConfig, namespace: str | None, joy: str) -> GraphConfig:
+    """The graph as ``mm graph`` starts it: in ``namespace`` and with or without the Joy player.
+
+    Raises:
+        GraphConfigError: a bad namespace.
+    """
+    if namespace is not None:
+        config = config.with_namespace(namespace)
+    if joy == "none" and any(n.name == JOY_PLAYER for n in config.nodes):
+        config = config.with_enabled(JOY_PLAYER, False)
+    return config
 
 
 def run(args: argparse.Namespace) -> int:
     """``mm graph``: start, wait until up, supervise until Ctrl-C/SIGTERM; 0 clean, 1 failure, 2 bad config."""
     try:
-        config = load_graph_config(args.config or default_config_path())
+        config = apply_options(load_graph_config(args.config or default_config_path()),
+                               getattr(args, "namespace", None), getattr(args, "joy", "player"))
     except GraphConfigError as error:
         print(f"mm graph: {error}", file=sys.stderr)
         return 2
@@ -347,6 +368,10 @@ def run(args: argparse.Namespace) -> int:
         graph.wait_ready(args.ready_timeout)
         stop["ready"] = True
         print(f"[mm graph {config.name}] running; Ctrl-C stops every node", flush=True)
+        if not any(n.name == JOY_PLAYER for n in config.enabled_nodes):
+            where = config.nodes[0].namespace + "/spacenav/joy"
+            print(f"[mm graph {config.name}] no Joy player: publish sensor_msgs/Joy on {where} (e.g. "
+                  "spacenav_node) to drive it; exactly one publisher, or the teleop refuses motion", flush=True)
         while not stop["signal"]:
             graph.poll()
             time.sleep(0.2)

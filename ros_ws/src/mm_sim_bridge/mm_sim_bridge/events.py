@@ -141,6 +141,7 @@ class ObstacleBodies:
     def __init__(self, client_id: int) -> None:
         self.client_id = client_id
         self._bodies: dict[str, int] = {}
+        self._boxes: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {}
 
     def present(self, name: str) -> bool:
         """Whether the named obstacle exists."""
@@ -174,11 +175,18 @@ class ObstacleBodies:
                                   physicsClientId=cid)
         pb.changeDynamics(body, -1, lateralFriction=float(friction), physicsClientId=cid)
         self._bodies[name] = body
+        self._boxes[name] = (tuple(float(v) for v in half_extents_m), tuple(float(v) for v in position_in_world),
+                             tuple(float(v) for v in orientation_in_world))
         return body
+
+    def boxes(self) -> dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]]:
+        """Name -> (half extents [m], centre in world [m], quaternion x, y, z, w): what to draw."""
+        return dict(self._boxes)
 
     def remove(self, name: str) -> None:
         """Remove the named obstacle if present."""
         body = self._bodies.pop(name, None)
+        self._boxes.pop(name, None)
         if body is not None:
             pb.removeBody(body, physicsClientId=self.client_id)
 

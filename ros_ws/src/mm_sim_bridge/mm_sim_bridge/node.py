@@ -1,9 +1,14 @@
 """``pybullet_sim``: the rclpy adapter that makes the PyBullet backend look like the real robot.
 
-Subscribes ``/cmd_vel`` (Twist), ``/arm/joint_velocity_command`` (JointState, velocities by name)
-and ``/joint_group_velocity_controller/command`` (Float64MultiArray, arm joint order); publishes
-``/joint_states``, ``/odom`` (wheel odometry), ``/ground_truth/odom``, ``/clock`` and
-``/sim/status`` (DiagnosticArray); serves ``/sim/block_base`` and ``/sim/block_arm`` (SetBool).
+Subscribes ``cmd_vel`` (Twist, or TwistStamped with ``base_command: twist_stamped``),
+``arm/joint_velocity_command`` (JointState, velocities by name) and
+``joint_group_velocity_controller/commands`` (Float64MultiArray, arm joint order, as ros2_control's
+forward command controller); publishes ``joint_states``, ``odom`` (wheel odometry),
+``ground_truth/odom``, ``clock``, ``sim/status`` and ``/diagnostics`` (DiagnosticArray) and
+``sim/obstacles`` (visualization_msgs/MarkerArray in ``odom``, latched); serves ``sim/block_base``
+and ``sim/block_arm`` (SetBool). Names are relative: under ``-r __ns:=/robot1`` they all move into
+the namespace (``clock`` too: a namespaced stand-in drives its own robot's sim time, and the
+launcher remaps its nodes' ``/clock`` onto it).
 
 Time: this node drives sim time. A wall-clock timer steps the physics so that sim time advances at
 ``real_time_factor`` x wall time (0 = as fast as possible), publishing ``/clock`` every
@@ -28,7 +33,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy._rclpy_pybind11 import RCLError
@@ -36,11 +41,12 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
+from visualization_msgs.msg import Marker, MarkerArray
 
 from mm_description import robot_params
 from mm_sim_bridge.backend import SimBackendError, SimState
@@ -91,6 +97,8 @@ class PyBulletSimNode(Node):
         self.fault_injection = str(v["fault_injection"])
         self.fault_at_s = float(v["fault_at_s"])
         self.fault_hang_s = float(v["fault_hang_s"])
+        if str(v["base_command"]) not in ("twist", "twist_stamped"):
+            raise ValueError(f"base_command must be 'twist' or 'twist_stamped', got {v['base_command']!r}")
         if self.fault_injection not in ("", "raise", "hang"):
             raise ValueError(f"fault_injection must be '', 'raise' or 'hang', got {self.fault_injection!r}")
         schedule = EventSchedule()
@@ -118,25 +126,38 @@ class PyBulletSimNode(Node):
         self._step_started_wall: float | None = None
 
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_joints = self.create_publisher(JointState, "/joint_states", qos)
-        self.pub_odom = self.create_publisher(Odometry, "/odom", qos)
-        self.pub_truth = self.create_publisher(Odometry, "/ground_truth/odom", qos)
-        self.pub_clock = self.create_publisher(Clock, "/clock", qos)
-        self.pub_status = self.create_publisher(DiagnosticArray, "/sim/status", qos)
+        self.pub_joints = self.create_publisher(JointState, "joint_states", qos)
+        self.pub_odom = self.create_publisher(Odometry, "odom", qos)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth/odom", qos)
+        self.pub_clock = self.create_publisher(Clock, "clock", qos)
+        self.pub_status = self.create_publisher(DiagnosticArray, "sim/status", qos)
+        # The aggregator's convention: every node's status also on the absolute /diagnostics.
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_obstacles = self.create_publisher(MarkerArray, "sim/obstacles", latched)
+        self._obstacle_markers: set[str] = set()
         # Commands keep only the newest message: a backlog of old commands must never refresh
         # the watchdog (or replay stale motion) after the executor was busy stepping physics.
         cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         self.publisher_problems: dict[str, str] = {}
         self.qos_problems: dict[str, str] = {}
-        for msg_type, topic, callback in ((Twist, "/cmd_vel", self._on_cmd_vel),
-                                          (JointState, "/arm/joint_velocity_command", self._on_arm_js),
-                                          (Float64MultiArray, "/joint_group_velocity_controller/command",
+        # Relative names: `-r __ns:=/robot1` moves every topic of this robot into its namespace.
+        base_type = TwistStamped if str(v["base_command"]) == "twist_stamped" else Twist
+        self.command_subs = []
+        for msg_type, topic, callback in ((base_type, "cmd_vel", self._on_cmd_vel),
+                                          (JointState, "arm/joint_velocity_command", self._on_arm_js),
+                                          (Float64MultiArray, "joint_group_velocity_controller/commands",
                                            self._on_arm_array)):
             events = SubscriptionEventCallbacks(
-                incompatible_qos=lambda status, t=topic: self._on_incompatible_qos(t, status))
-            self.create_subscription(msg_type, topic, callback, cmd_qos, event_callbacks=events)
-        self.create_service(SetBool, "/sim/block_base", self._on_block_base)
-        self.create_service(SetBool, "/sim/block_arm", self._on_block_arm)
+                incompatible_qos=lambda status, t=self.resolve_topic_name(topic): self._on_incompatible_qos(
+                    t, status))
+            self.command_subs.append(
+                self.create_subscription(msg_type, topic, callback, cmd_qos, event_callbacks=events))
+        self.base_topic = self.command_subs[0].topic_name  # resolved: namespace and remappings applied
+        self.arm_topics = tuple(sub.topic_name for sub in self.command_subs[1:])
+        self.create_service(SetBool, "sim/block_base", self._on_block_base)
+        self.create_service(SetBool, "sim/block_arm", self._on_block_arm)
 
         self._wall_t0 = time.monotonic()
         self._sim_t0 = self.backend.time_s
@@ -159,8 +180,9 @@ class PyBulletSimNode(Node):
         self.get_logger().error(f"rejected {what}; holding (zero command)",
                                 throttle_duration_sec=1.0)
 
-    def _on_cmd_vel(self, msg: Twist) -> None:
-        v, w = float(msg.linear.x), float(msg.angular.z)
+    def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        v, w = float(twist.linear.x), float(twist.angular.z)
         now = self.backend.time_s
         if not (math.isfinite(v) and math.isfinite(w)):
             self._base_cmd, self._base_cmd_time = (0.0, 0.0), now
@@ -203,7 +225,7 @@ class PyBulletSimNode(Node):
     def _check_publishers(self) -> None:
         """One publisher per command topic (case 13): refuse motion while there are more."""
         problems: dict[str, str] = {}
-        for topic in ("/cmd_vel", "/arm/joint_velocity_command", "/joint_group_velocity_controller/command"):
+        for topic in (self.base_topic, *self.arm_topics):
             count = self.count_publishers(topic)
             if count > 1:
                 problems[topic] = f"{count} publishers on {topic}: motion refused until only one is left"
@@ -229,10 +251,9 @@ class PyBulletSimNode(Node):
             return
         v, w = self._base_cmd if now - self._base_cmd_time <= self.base_timeout_s else (0.0, 0.0)
         qd = self._arm_cmd if now - self._arm_cmd_time <= self.arm_timeout_s else np.zeros(7)
-        if "/cmd_vel" in self.publisher_problems:
+        if self.base_topic in self.publisher_problems:
             v, w = 0.0, 0.0
-        if ("/arm/joint_velocity_command" in self.publisher_problems
-                or "/joint_group_velocity_controller/command" in self.publisher_problems):
+        if any(topic in self.publisher_problems for topic in self.arm_topics):
             qd = np.zeros(7)
         self.backend.set_base_velocity(v, w)
         self.backend.set_arm_velocities(qd)
@@ -421,6 +442,33 @@ class PyBulletSimNode(Node):
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = _stamp(self.backend.time_s)
         self.pub_status.publish(msg)
+        st_all = DiagnosticStatus(level=st.level, name=f"{self.get_fully_qualified_name()}: {st.name}",
+                                  message=st.message, hardware_id=st.hardware_id, values=st.values)
+        self.pub_diagnostics.publish(DiagnosticArray(header=msg.header, status=[st_all]))
+        self._publish_obstacles(msg.header.stamp)
+
+    def _publish_obstacles(self, stamp: TimeMsg) -> None:
+        """The obstacle boxes as CUBE markers in ``odom`` (a removed one as DELETE)."""
+        boxes = self.backend.obstacles.boxes()
+        markers = []
+        for name in sorted(set(boxes) | self._obstacle_markers):
+            marker = Marker(ns="obstacles/" + name, id=0, type=Marker.CUBE)
+            marker.header.frame_id = "odom"
+            marker.header.stamp = stamp
+            if name not in boxes:
+                marker.action = Marker.DELETE
+            else:
+                half, centre, quat = boxes[name]
+                marker.action = Marker.ADD
+                marker.pose.position.x, marker.pose.position.y, marker.pose.position.z = centre
+                (marker.pose.orientation.x, marker.pose.orientation.y, marker.pose.orientation.z,
+                 marker.pose.orientation.w) = quat
+                marker.scale.x, marker.scale.y, marker.scale.z = (2.0 * h for h in half)
+                marker.color.r, marker.color.g, marker.color.b, marker.color.a = 0.8, 0.2, 0.1, 0.8
+            markers.append(marker)
+        self._obstacle_markers = set(boxes)
+        if markers:
+            self.pub_obstacles.publish(MarkerArray(markers=markers))
 
     def destroy_node(self) -> None:
         self._watchdog_stop.set()

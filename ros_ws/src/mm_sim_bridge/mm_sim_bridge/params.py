@@ -68,6 +68,8 @@ PARAMETERS: tuple[SimParam, ...] = (
     SimParam("status_rate_hz", 1.0, "/sim/status rate in wall time [Hz]", 0.1, 50.0),
     SimParam("tick_period_s", 0.005, "wall-clock timer period that steps the physics [s]", 0.0005, 0.1),
     SimParam("base_cmd_timeout_s", 0.5, "a /cmd_vel older than this (sim time) becomes zero [s]", 0.01, 10.0),
+    SimParam("base_command", "twist", "base command type on cmd_vel: 'twist' (geometry_msgs/Twist, a vendor "
+             "driver) or 'twist_stamped' (TwistStamped, Jazzy's diff_drive_controller)"),
     SimParam("arm_cmd_timeout_s", 0.1, "an arm command older than this (sim time) becomes zero [s]", 0.01, 10.0),
     SimParam("start_clock_subscribers", 0, "hold sim time at 0 until /clock has this many subscribers; 0 = start at once", 0, 1000),
     SimParam("start_wait_timeout_s", 15.0, "wall time after which a held start goes ahead anyway [s]", 0.0, 600.0),
@@ -97,7 +99,7 @@ INITIAL_STATE_PARAMETERS = ("initial_x_m", "initial_y_m", "initial_yaw_rad", "in
 #: Parameters the node uses itself; :func:`sim_config_from_params` ignores them.
 NODE_ONLY_PARAMETERS = (
     "real_time_factor", "state_rate_hz", "clock_period_s", "status_rate_hz", "tick_period_s",
-    "base_cmd_timeout_s", "arm_cmd_timeout_s", "step_hang_timeout_s", "event_schedule_file",
+    "base_cmd_timeout_s", "arm_cmd_timeout_s", "base_command", "step_hang_timeout_s", "event_schedule_file",
     "start_clock_subscribers", "start_wait_timeout_s",
     "fault_injection", "fault_at_s", "fault_hang_s",
 )

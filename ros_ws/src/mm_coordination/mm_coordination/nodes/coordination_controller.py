@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -45,6 +45,7 @@ from mm_coordination.nodes.convert import (
     table_from_msg,
     table_msg,
 )
+from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
@@ -56,8 +57,17 @@ from mm_coordination.supervisor import FAULTS
 
 #: Every cycle: where the reference stood, on which plan, and the supervisor's fault (0 = none,
 #: k = FAULTS[k - 1]); motion_plan ends a plan its fault names.
-STATE_TOPIC = "/mm/controller/state"
+STATE_TOPIC = "mm/controller/state"
 STATE_FIELDS = ("stamp", "s_ref", "plan_t0", "fault", "safe_stop")
+#: Latched, every status period: the last s* received and the plan it belongs to (NaN before the
+#: first), and the plan the controller holds; a restarted perceptive_reference resumes from it.
+LAST_S_STAR_TOPIC = "mm/controller/last_s_star"
+LAST_S_STAR_FIELDS = ("stamp", "s_star", "s_star_plan_t0", "plan_t0", "plan_samples")
+#: The arm command topics: the project's JointState, and ros2_control's forward command
+#: controller (``joint_group_velocity_controller``'s ``~/commands``). That controller has no command
+#: timeout: see docs/safety.md for what keeps the arm safe then.
+ARM_JOINT_STATE_TOPIC = "arm/joint_velocity_command"
+ARM_ARRAY_TOPIC = "joint_group_velocity_controller/commands"
 
 PARAMS = [
     ParamSpec("method", "perceptive", "control law", choices=CONTROL_METHODS, read_only=True),
@@ -66,9 +76,12 @@ PARAMS = [
     ParamSpec("control_rate_hz", 100.0, "cycle rate with trigger=timer; watchdog rate [Hz]", 1.0, 1000.0,
               read_only=True),
     ParamSpec("arm_command", "joint_state", "arm command message: JointState on "
-              "/arm/joint_velocity_command, Float64MultiArray on "
-              "/joint_group_velocity_controller/command, or both",
+              "arm/joint_velocity_command, Float64MultiArray on "
+              "joint_group_velocity_controller/commands (ros2_control), or both",
               choices=("joint_state", "float64_array", "both"), read_only=True),
+    ParamSpec("base_command", "twist", "base command message on cmd_vel: geometry_msgs/Twist (vendor "
+              "drivers, e.g. Segway RMP) or TwistStamped (Jazzy's diff_drive_controller)",
+              choices=("twist", "twist_stamped"), read_only=True),
     ParamSpec("gain_ee_per_s", 5.0, "EE pose gain [1/s]", 0.1, 100.0, read_only=True),
     ParamSpec("gain_base_per_s", 2.0, "base (d, theta) gain [1/s]", 0.1, 100.0, read_only=True),
     ParamSpec("lead_max_s", 0.03, "largest lead of s_ref over s* [m]", 0.001, 10.0, read_only=True),
@@ -125,22 +138,24 @@ class CoordinationControllerNode(Node):
         warn_discovery(self.get_logger(), os.environ)
         self.last_input_error = ""
         self.qos_problems: dict[str, str] = {}
-        self.cmd_pub = self._publisher(Twist, "/cmd_vel")
+        self.stamped_base = self.p["base_command"] == "twist_stamped"
+        self.cmd_pub = self._publisher(TwistStamped if self.stamped_base else Twist, "cmd_vel")
         fmt = self.p["arm_command"]
-        self.arm_pub = (self._publisher(JointState, "/arm/joint_velocity_command")
+        self.arm_pub = (self._publisher(JointState, ARM_JOINT_STATE_TOPIC)
                         if fmt in ("joint_state", "both") else None)
         self.arm_array_pub = (
-            self._publisher(Float64MultiArray, "/joint_group_velocity_controller/command")
+            self._publisher(Float64MultiArray, ARM_ARRAY_TOPIC)
             if fmt in ("float64_array", "both") else None
         )
-        self.desired_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_desired", 10)
-        self.measured_pub = self.create_publisher(PoseStamped, "/mm/ee_pose_measured", 10)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/mm/status", 10)
+        self.desired_pub = self.create_publisher(PoseStamped, "mm/ee_pose_desired", 10)
+        self.measured_pub = self.create_publisher(PoseStamped, "mm/ee_pose_measured", 10)
+        self.status_pub = StatusPublisher(self, "mm/status")
         self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, 10)
+        self.last_s_star_pub = self.create_publisher(Float64MultiArray, LAST_S_STAR_TOPIC, LATCHED_QOS)
         self._subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
-        self._subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
-        self._subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
-        self._subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_reference, LATCHED_QOS)
+        self._subscription(JointState, "joint_states", self.on_joints, qos_profile_sensor_data)
+        self._subscription(Odometry, "odom", self.on_odom, qos_profile_sensor_data)
+        self._subscription(Float64MultiArray, "mm/perceptive_reference", self.on_reference, LATCHED_QOS)
         self.create_timer(1.0 / self.p["control_rate_hz"], self.on_timer)
         self.create_timer(self.p["status_period_s"], self.publish_status)
 
@@ -169,12 +184,12 @@ class CoordinationControllerNode(Node):
         self.get_logger().error(text + ": those endpoints get no messages", throttle_duration_sec=1.0)
 
     def _publisher(self, msg_type, topic: str):
-        events = PublisherEventCallbacks(incompatible_qos=lambda s, t=topic: self._on_qos(t, "publisher", s))
+        events = PublisherEventCallbacks(incompatible_qos=lambda s, t=self.resolve_topic_name(topic): self._on_qos(t, "publisher", s))
         return self.create_publisher(msg_type, topic, 10, event_callbacks=events)
 
     def _subscription(self, msg_type, topic: str, callback, qos) -> None:
         events = SubscriptionEventCallbacks(
-            incompatible_qos=lambda s, t=topic: self._on_qos(t, "subscription", s))
+            incompatible_qos=lambda s, t=self.resolve_topic_name(topic): self._on_qos(t, "subscription", s))
         self.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
 
     def _input_error(self, text: str) -> None:
@@ -252,16 +267,25 @@ class CoordinationControllerNode(Node):
     # ---------------------------------------------------------------- output
     def publish_command(self, command: Command, now: float, measurement) -> None:
         self.publish_arm(command.qdot_arm, now)  # the fast subsystem first: lowest latency
-        twist = Twist()
-        twist.linear.x = float(command.v)
-        twist.angular.z = float(command.omega)
-        self.cmd_pub.publish(twist)
+        self.publish_base(float(command.v), float(command.omega))
         if not command.safe_stop:
             self.desired_pub.publish(pose_msg(command.p_ee_desired_in_world, command.quat_ee_desired_in_world,
                                               "odom", now))
         if measurement is not None:
             pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
             self.measured_pub.publish(pose_msg(pose.translation, quat_from_matrix(pose.rotation), "odom", now))
+
+    def publish_base(self, v: float, omega: float) -> None:
+        """The base command, as Twist or TwistStamped (``base_command``) [m/s, rad/s]."""
+        twist = Twist()
+        twist.linear.x, twist.angular.z = v, omega
+        if not self.stamped_base:
+            self.cmd_pub.publish(twist)
+            return
+        msg = TwistStamped(twist=twist)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.model.params.base_link
+        self.cmd_pub.publish(msg)
 
     def publish_arm(self, qdot: np.ndarray, now: float) -> None:
         if self.arm_pub is not None:
@@ -271,7 +295,7 @@ class CoordinationControllerNode(Node):
 
     def publish_zero(self) -> None:
         self.cycle.hold_still()
-        self.cmd_pub.publish(Twist())
+        self.publish_base(0.0, 0.0)
         self.publish_arm(np.zeros(len(self.arm_joints)), self.now_s())
 
     def publish_status(self) -> None:
@@ -297,14 +321,17 @@ class CoordinationControllerNode(Node):
         if command is not None:
             values.update(s_ref=f"{command.s_ref:.4f}", v=f"{command.v:.4f}", omega=f"{command.omega:.4f}",
                           saturated=str(command.saturated).lower(), status=command.status)
-        if self.estimate is not None:  # s* and its plan: a restarted perceptive_reference resumes from them
-            values.update(s_star=repr(float(self.estimate.s_star)), s_star_plan_t0=repr(float(self.estimate_plan)),
-                          waiting_reason=self.estimate.reason)
+        if self.estimate is not None:  # for people; the resume point travels on LAST_S_STAR_TOPIC
+            values.update(s_star=f"{self.estimate.s_star:.4f}", waiting_reason=self.estimate.reason)
         values["plan_t0"] = repr(float(plan_id(self.receiver.plan)))
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(msg)
+        s_star = float(self.estimate.s_star) if self.estimate is not None else math.nan
+        self.last_s_star_pub.publish(table_msg(LAST_S_STAR_FIELDS, np.array([[
+            self.now_s(), s_star, float(self.estimate_plan), float(plan_id(self.receiver.plan)),
+            float(len(self.receiver.plan))]])))
 
 
 def main(args: list[str] | None = None) -> int:

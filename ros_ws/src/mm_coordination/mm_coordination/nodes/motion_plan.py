@@ -30,6 +30,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
+from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
 from mm_coordination.nodes.state import MeasuredState
@@ -77,13 +78,13 @@ class MotionPlanNode(Node):
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
-        self.status_pub = self.create_publisher(DiagnosticArray, "/mm/motion_plan/status", 10)
-        self.create_subscription(TwistStamped, "/mm/ee_twist_desired", self.on_twist, 10)
-        self.create_subscription(Bool, "/mm/teleop/active", self.on_operator, 10)
-        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
-        self.create_subscription(Float64MultiArray, "/mm/perceptive_reference", self.on_progress, LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, "/mm/controller/state", self.on_controller_state, 10)
+        self.status_pub = StatusPublisher(self, "mm/motion_plan/status")
+        self.create_subscription(TwistStamped, "mm/ee_twist_desired", self.on_twist, 10)
+        self.create_subscription(Bool, "mm/teleop/active", self.on_operator, 10)
+        self.create_subscription(JointState, "joint_states", self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "odom", self.on_odom, qos_profile_sensor_data)
+        self.create_subscription(Float64MultiArray, "mm/perceptive_reference", self.on_progress, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, "mm/controller/state", self.on_controller_state, 10)
         self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
         self.create_timer(self.p["status_period_s"], self.publish_status)
 

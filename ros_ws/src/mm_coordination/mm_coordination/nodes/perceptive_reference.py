@@ -6,8 +6,9 @@ fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
 ``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
 
 Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
-last s*. It resumes from the last s* the controller received (``/mm/status`` keys ``s_star``,
-``s_star_plan_t0``), waiting up to ``resume_wait_s`` for it; without a live controller it
+last s*. It resumes from the last s* the controller received (``mm/controller/last_s_star``, a
+latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``), waiting up to
+``resume_wait_s`` for it; without a live controller it
 recomputes s* from the measured EE over the whole plan. When the clock runs backwards (the
 stand-in restarted), the node starts over as at start-up and estimates along the new plan.
 """
@@ -27,7 +28,8 @@ from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
-from mm_coordination.nodes.convert import MessageError, table_msg
+from mm_coordination.nodes.convert import MessageError, table_from_msg, table_msg
+from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.estimation import EstimationCycle
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
@@ -36,9 +38,9 @@ from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig
 from mm_coordination.plan import SL_P_EE_W, plan_id, same_plan
 
-REFERENCE_TOPIC = "/mm/perceptive_reference"
+REFERENCE_TOPIC = "mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
-CONTROLLER_STATUS = "mm/coordination_controller"
+LAST_S_STAR_TOPIC = "mm/controller/last_s_star"  # coordination_controller.LAST_S_STAR_TOPIC
 FRESH_PLAN_S = 1.0  # s: a plan that began longer ago is joined under way (this node restarted)
 METHOD_TO_ESTIMATOR = {"perceptive": "compensated", "perceptive_paper": "paper", "traditional": "compensated"}
 
@@ -67,12 +69,13 @@ class PerceptiveReferenceNode(Node):
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC, LATCHED_QOS)
-        self.status_pub = self.create_publisher(DiagnosticArray, REFERENCE_TOPIC + "/status", 10)
+        self.status_pub = StatusPublisher(self, REFERENCE_TOPIC + "/status")
         self.create_subscription(Float64MultiArray, PLAN_TOPIC, self.on_plan, PLAN_QOS)
-        self.create_subscription(JointState, "/joint_states", self.on_joints, qos_profile_sensor_data)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos_profile_sensor_data)
+        self.create_subscription(JointState, "joint_states", self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "odom", self.on_odom, qos_profile_sensor_data)
         # The last s* the controller received (it outlives a restart of this node).
-        self.resume_sub = self.create_subscription(DiagnosticArray, "/mm/status", self.on_controller_status, 10)
+        self.resume_sub = self.create_subscription(Float64MultiArray, LAST_S_STAR_TOPIC, self.on_last_s_star,
+                                                   LATCHED_QOS)
         self.create_timer(1.0 / self.p["rate_hz"], self.on_timer)
         self.create_timer(0.5, self.publish_status)
 
@@ -99,21 +102,20 @@ class PerceptiveReferenceNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def on_controller_status(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name != CONTROLLER_STATUS:
-                continue
-            values = {kv.key: kv.value for kv in status.values}
-            try:
-                self.controller_plan = (float(values["plan_t0"]), int(values["plan_samples"]))
-            except (KeyError, ValueError):
-                pass
-            try:
-                resume = (float(values["s_star_plan_t0"]), float(values["s_star"]))
-            except (KeyError, ValueError):
-                continue  # the controller has no s* yet
-            if all(np.isfinite(resume)):
-                self.resume = resume
+    def on_last_s_star(self, msg: Float64MultiArray) -> None:
+        """The controller's last s* and the plan it holds (NaN s*: it has none yet)."""
+        try:
+            fields, rows, _ = table_from_msg(msg)
+            row = {k: float(v) for k, v in zip(fields, rows[-1])}
+            plan = (row["plan_t0"], int(row["plan_samples"]))
+            resume = (row["s_star_plan_t0"], row["s_star"])
+        except (MessageError, KeyError, IndexError, ValueError) as error:
+            self.get_logger().error(f"{LAST_S_STAR_TOPIC}: {error}", throttle_duration_sec=1.0)
+            return
+        if np.isfinite(plan[0]):
+            self.controller_plan = plan
+        if all(np.isfinite(resume)):
+            self.resume = resume
 
     @staticmethod
     def _joining(plan, now: float) -> bool:

@@ -24,7 +24,7 @@ from mm_coordination.plan import ROW_SIZE, Plan, PlanError, plan_id, same_plan
 __all__ = ["LATCHED_QOS", "PLAN_FIELDS", "PLAN_QOS", "PLAN_TOPIC", "PlanReceiver", "plan_chunk_msg",
            "plan_id", "same_plan"]
 
-PLAN_TOPIC = "/mm/plan"
+PLAN_TOPIC = "mm/plan"
 PLAN_FIELDS: tuple[str, ...] = (
     ("s", "t", "ee_x", "ee_y", "ee_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw",
      "base_x", "base_y", "base_theta", "base_d")

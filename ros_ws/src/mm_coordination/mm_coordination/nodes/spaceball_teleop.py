@@ -31,13 +31,14 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Bool
 
+from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.teleop import TeleopConfig, TeleopFilter
 
-JOY_TOPIC = "/spacenav/joy"
-TWIST_TOPIC = "/mm/ee_twist_desired"
-STATUS_TOPIC = "/mm/teleop/status"
-ACTIVE_TOPIC = "/mm/teleop/active"
+JOY_TOPIC = "spacenav/joy"
+TWIST_TOPIC = "mm/ee_twist_desired"
+STATUS_TOPIC = "mm/teleop/status"
+ACTIVE_TOPIC = "mm/teleop/active"
 
 _DEFAULTS = TeleopConfig()
 
@@ -114,11 +115,11 @@ class SpaceballTeleop(Node):
         self._sub = self.create_subscription(Joy, JOY_TOPIC, self._on_joy, qos, event_callbacks=events)
         self._twist_pub = self.create_publisher(TwistStamped, TWIST_TOPIC, 10)
         self._active_pub = self.create_publisher(Bool, ACTIVE_TOPIC, 10)
-        self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, 10)
+        self._status_pub = StatusPublisher(self, STATUS_TOPIC)
         self._timer = self.create_timer(1.0 / self._values["rate_hz"], self._on_timer)
         self._status_timer = self.create_timer(1.0 / self._values["status_rate_hz"], self._publish_status)
         self.get_logger().info(
-            f"spaceball_teleop: {JOY_TOPIC} -> {TWIST_TOPIC} at {self._values['rate_hz']} Hz, "
+            f"spaceball_teleop: {self._sub.topic_name} -> {TWIST_TOPIC} at {self._values['rate_hz']} Hz, "
             f"deadman={self._values['deadman']}, frame={self._values['frame']}"
         )
 
@@ -166,7 +167,7 @@ class SpaceballTeleop(Node):
         now = self.get_clock().now()
         out = self._filter.tick(now.nanoseconds * 1e-9)
         if self._values["refuse_multiple_publishers"]:
-            self._multiple_publishers = self.count_publishers(JOY_TOPIC) > 1
+            self._multiple_publishers = self.count_publishers(self._sub.topic_name) > 1
         msg = TwistStamped()
         msg.header.stamp = now.to_msg()
         msg.header.frame_id = out.frame_id
@@ -175,7 +176,7 @@ class SpaceballTeleop(Node):
             lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = (float(v) for v in out.twist)
         else:
             self.get_logger().warning(
-                f"more than one publisher on {JOY_TOPIC}: motion refused", throttle_duration_sec=1.0
+                f"more than one publisher on {self._sub.topic_name}: motion refused", throttle_duration_sec=1.0
             )
         self._twist_pub.publish(msg)
         # Whether the output follows the puck: false while stopped (deadman, stale, rejected input)
@@ -186,7 +187,7 @@ class SpaceballTeleop(Node):
         out = self._filter.output
         status = DiagnosticStatus(name="spaceball_teleop", hardware_id="spacenav")
         if self._multiple_publishers:
-            status.level, status.message = DiagnosticStatus.ERROR, f"more than one publisher on {JOY_TOPIC}"
+            status.level, status.message = DiagnosticStatus.ERROR, f"more than one publisher on {self._sub.topic_name}"
         elif out.reason == "":
             status.level, status.message = DiagnosticStatus.OK, "following the spaceball"
         elif "deadman" in out.reason or out.reason in ("no input yet", "stale input") or "unplugged" in out.reason:
