@@ -51,3 +51,41 @@ def test_bag_holds_every_graph_topic_and_reads_with_mcap(run: tuple[str, Path, d
     missing = GRAPH_TOPICS - set(counts)
     assert not missing, f"topics missing from the bag: {sorted(missing)}"
     assert counts["/joint_states"] > 100 and np.isfinite(counts["/cmd_vel"])
+
+
+def test_bags_decode_with_foxglove_readers_and_the_view_bag_holds_the_whole_tf_tree(
+        run: tuple[str, Path, dict]) -> None:
+    """The recorded bag and its view copy: schemas present, every message decodes with the readers
+    Foxglove uses (@mcap/core, @foxglove/rosmsg2-serialization) and with the mcap + rosbags
+    readers; /tf holds odom -> base_link -> every URDF link, so the robot shows in 3D."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from mm_bringup.jstools import check_bag_with_foxglove_readers
+    from mm_bringup.robot_geometry import RobotGeometry
+
+    _, out, _ = run
+    links = set(RobotGeometry().links)
+    for bag in (out / "bag", out / "view"):
+        report = check_bag_with_foxglove_readers(next(bag.glob("*.mcap")))
+        bad = {t: e for t, e in report["topics"].items()
+               if e["failures"] or e["encoding"] != "ros2msg" or e["messageEncoding"] != "cdr"}
+        assert not bad, f"{bag}: topics that Foxglove cannot decode: {bad}"
+    topics = report["topics"]  # the view bag
+    for topic in ("/tf", "/robot_description", "/mm/plan_path", "/mm/view_markers", "/mm/markers"):
+        assert topics.get(topic, {}).get("count", 0) > 0, topic
+    tf = report["tf"]
+    assert tf["roots"] == ["odom"] and set(tf["children"]) == links, tf
+    # every link reaches odom
+    for link in links:
+        frame, hops = link, 0
+        while frame != "odom":
+            frame, hops = tf["parents"][frame], hops + 1
+            assert hops < 20
+    # and the Python readers agree: every message of the view bag decodes
+    store = get_typestore(Stores.ROS2_JAZZY)
+    decoded = 0
+    with open(next((out / "view").glob("*.mcap")), "rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            store.deserialize_cdr(message.data, schema.name)
+            decoded += 1
+    assert decoded == sum(e["count"] for e in topics.values())

@@ -5,7 +5,9 @@ of the recorded joint states and odometry) and writes into ``DIR``:
 
 - ``metrics.json`` (:func:`mm_bringup.metrics.compute_metrics`, definitions in docs/metrics.md),
 - ``runlog.npz`` + ``runlog.json`` (the rebuilt run log, for ``mm compare``),
-- ``errors.png``, ``perceptive.png``, ``top_view.png``, ``commands.png``.
+- ``errors.png``, ``perceptive.png``, ``top_view.png``, ``commands.png``;
+- ``view/``: the bag's copy with ``/tf`` (the whole tree), ``/robot_description``, the plan as
+  nav_msgs/Path and markers, which opens in Foxglove with the robot in 3D (``--no-view``: not).
 
 Exit codes: 0 success, 2 unreadable bag, missing topic or bad arguments.
 """
@@ -66,7 +68,7 @@ def write_run(log: RunLog, out_dir: Path | str, plots: bool = True) -> AnalysisR
 
 
 def analyze_bag(bag_dir: Path | str, out_dir: Path | str, scenario: str | None = None,
-                method: str | None = None, plots: bool = True) -> AnalysisResult:
+                method: str | None = None, plots: bool = True, view: bool = False) -> AnalysisResult:
     """Rebuild the run log of a bag and write its metrics, run log and plots.
 
     Args:
@@ -75,11 +77,22 @@ def analyze_bag(bag_dir: Path | str, out_dir: Path | str, scenario: str | None =
         scenario: Override of the scenario name (else run.json, else the bag's name).
         method: Override of the method (else run.json).
         plots: Also write the PNG figures.
+        view: Also write ``out_dir/view``, the bag with ``/tf`` and the robot added.
 
     Raises:
-        BagReadError: The bag cannot be read or lacks a required topic.
+        BagReadError: The bag cannot be read or lacks a required topic (or the view bag failed).
     """
-    return write_run(read_bag(bag_dir, scenario=scenario, method=method), out_dir, plots=plots)
+    log = read_bag(bag_dir, scenario=scenario, method=method)
+    result = write_run(log, out_dir, plots=plots)
+    if view:
+        from mm_bringup.bagview import VIEW_DIR, replace_view_bag
+        from mm_bringup.mcapbag import BagError
+
+        try:
+            replace_view_bag(bag_dir, Path(out_dir) / VIEW_DIR, log)
+        except BagError as error:
+            raise BagReadError(f"view bag: {error}") from error
+    return result
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -89,13 +102,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="scenario name (default: run.json next to the bag)")
     parser.add_argument("--method", default=None, help="method name (default: run.json next to the bag)")
     parser.add_argument("--no-plots", action="store_true", help="write metrics.json and the run log only")
+    parser.add_argument("--no-view", action="store_true",
+                        help="do not write DIR/view (the bag with /tf and the robot, for Foxglove)")
 
 
 def run(args: argparse.Namespace) -> int:
     """``mm analyze``: 0 on success, 2 on an unreadable bag or a missing topic."""
     try:
         result = analyze_bag(args.bag_dir, args.out, scenario=args.scenario, method=args.method,
-                             plots=not args.no_plots)
+                             plots=not args.no_plots, view=not args.no_view)
     except BagReadError as error:
         print(f"mm analyze: {error}", file=sys.stderr)
         return 2

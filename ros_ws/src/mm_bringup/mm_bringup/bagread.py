@@ -141,7 +141,7 @@ def _load_messages(bag: Path, topics: tuple[str, ...], namespace: str = ""
             present = {c.topic for c in reader.connections}
             names = {namespace + topic: topic for topic in topics}
             wanted = [c for c in reader.connections if c.topic in names]
-            for connection, timestamp, raw in reader.messages(connections=wanted):
+            for connection, timestamp, raw in reader.messages(connections=wanted) if wanted else ():
                 out[names[connection.topic]].append(
                     _Message(int(timestamp), reader.deserialize(raw, connection.msgtype)))
     except BagReadError:

@@ -6,6 +6,7 @@ every one of them (and the recorder) subscribes to its /clock, and the whole gra
 at sim time 0, on the scenario's timeline. The run ends at the scenario's duration in
 sim time; the graph is stopped, the bag closed, and the run is scored from the bag alone (the same
 code as ``mm analyze``), so a graph run and an analysed real-robot bag are scored identically.
+``out/view`` is the bag's copy with ``/tf`` and the robot (:mod:`mm_bringup.bagview`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import yaml
 
 from mm_bringup.analysis import write_run
 from mm_bringup.bagread import read_bag
+from mm_bringup.bagview import VIEW_DIR, write_view_bag
 from mm_bringup.graph_config import parse_graph_config
 from mm_bringup.launcher import Graph, default_config_path
 from mm_bringup.runlog import RunLog
@@ -172,4 +174,5 @@ def run_graph(run: GraphRun, out_dir: Path | str, progress: Callable[[str], None
         raise GraphRunError(f"recorder exited with code {code}; see {logs / 'recorder.log'}")
     log = read_bag(bag_dir, scenario=run.scenario, method=run.method)
     write_run(log, out)
+    write_view_bag(bag_dir, out / VIEW_DIR, log)  # the copy that opens in Foxglove with the robot in 3D
     return log
