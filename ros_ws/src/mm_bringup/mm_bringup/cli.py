@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("mm_bringup.experiment", "run a scenario with one method, record and score it"),
     "analyze": ("mm_bringup.analysis", "recompute metrics and plots from a bag alone"),
     "compare": ("mm_bringup.report", "side-by-side report of several runs"),
+    "replay": ("mm_bringup.replay", "a self-contained HTML page that replays a run's bag in 3D"),
     "campaign": ("mm_bringup.campaign", "seeded scenarios x methods in parallel: invariants, summary, failures"),
     "bench": ("mm_bringup.bench", "print the speed benchmarks as JSON"),
     "soak": ("mm_bringup.soak", "long run of the full graph with the recorder"),
