@@ -88,7 +88,7 @@ def test_compare_renders_table_ratios_and_figures(tmp_path) -> None:
     table = lines.index("| metric | traditional | perceptive |")
     assert lines[table + 2].startswith("| final_path_progress | 1 | 1 |")  # progress, then completion, first
     assert lines[table + 3].startswith("| completion_time_s | 8.95 | 8.95 |")  # y = 1.99 m at 9.95 s, log from 1 s
-    row = next(line for line in md.splitlines() if line.startswith("| rms_contour_error_m |"))
+    row = next(line for line in md.splitlines() if line.startswith("| rms_contour_error [mm] |"))  # errors in mm
     trad_rms, per_rms = (float(v) for v in row.strip("|").split("|")[1:3])
     assert per_rms == pytest.approx(0.2 * trad_rms, rel=1e-3)
     ratios = md[md.index("Ratios to traditional"):]

@@ -37,9 +37,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+    if not argv or argv[0] in ("-h", "--help"):
         parser.print_help()
-        return 0 if not argv or argv[0] in ("-h", "--help") else 2
+        return 0
+    if argv[0] not in COMMANDS:
+        print(f"mm: unknown command '{argv[0]}'; the commands are:", file=sys.stderr)
+        parser.print_help(sys.stderr)
+        return 2
     name = argv[0]
     module_name, help_text = COMMANDS[name]
     try:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import html
 import json
+import os
 import sys
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from typing import Any, Sequence
 
 from mm_bringup.metrics import is_complete
 from mm_bringup.plots import write_plots
+from mm_bringup.replay import REPLAY_FILE
 from mm_bringup.runlog import RunLog, RunLogError
 
 __all__ = [
@@ -53,6 +55,8 @@ RATIO_KEYS: tuple[str, ...] = (
     "completion_time_s",
 )
 BASELINE = "traditional"
+#: Rows shown in millimetres (stored in metres in metrics.json).
+_MM_KEYS: frozenset[str] = frozenset(k for k in TABLE_KEYS if k.endswith("_error_m"))
 #: issue 6 targets: RMS contour ratio perceptive / traditional, by scenario prefix.
 CONTOUR_RATIO_TARGETS: dict[str, float] = {"e1": 0.3, "e2": 0.5}
 BLOCK_GROWTH_TARGET_M = 0.001
@@ -119,14 +123,37 @@ def load_run(directory: Path | str, label: str | None = None) -> RunResult:
 
 
 def _unique_labels(runs: list[RunResult]) -> list[RunResult]:
-    seen: dict[str, int] = {}
-    out = []
-    for r in runs:
-        count = seen.get(r.label, 0)
-        seen[r.label] = count + 1
-        label = r.label if count == 0 else f"{r.label} ({r.path.name})"
-        out.append(RunResult(r.path, r.metrics, r.log, label))
-    return out
+    """Labels unique within each scenario (the tables and figures are per scenario): the method, and
+    where two runs of one scenario share it, the shortest tail of their paths that tells them apart."""
+    by_scenario: dict[str, list[int]] = {}
+    for i, r in enumerate(runs):
+        by_scenario.setdefault(str(r.metrics.get("scenario") or "unnamed"), []).append(i)
+    labels = [r.label for r in runs]
+    for indices in by_scenario.values():
+        for label in {labels[i] for i in indices}:
+            same = [i for i in indices if labels[i] == label]
+            if len(same) < 2:
+                continue
+            for depth in range(1, 20):
+                tails = ["/".join(runs[i].path.resolve().parts[-depth:]) for i in same]
+                if len(set(tails)) == len(tails):
+                    break
+            for i, tail in zip(same, tails):
+                labels[i] = f"{label} ({tail})"
+    return [RunResult(r.path, r.metrics, r.log, label) for r, label in zip(runs, labels)]
+
+
+def _key_label(key: str) -> str:
+    """A table row's name with its unit: errors in mm (as the README quotes them)."""
+    if key in _MM_KEYS:
+        return key[:-2] + " [mm]"
+    return key
+
+
+def _cell(key: str, value: Any) -> str:
+    if key in _MM_KEYS and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return f"{1e3 * value:.4g}"
+    return _fmt(value)
 
 
 def _fmt(value: Any) -> str:
@@ -221,6 +248,8 @@ def _to_markdown(blocks: list[Block]) -> str:
             lines.append("")
         elif kind == "img":
             lines += [f"![{block[2]}]({block[1]})", ""]
+        elif kind == "links":
+            lines += [block[1] + ", ".join(f"[{label}]({target})" for label, target in block[2]), ""]
     return "\n".join(lines)
 
 
@@ -243,6 +272,9 @@ def _to_html(blocks: list[Block], title: str) -> str:
         elif kind == "img":
             out.append(f"<figure><img src='{html.escape(block[1])}' alt='{html.escape(block[2])}'>"
                        f"<figcaption>{html.escape(block[2])}</figcaption></figure>")
+        elif kind == "links":
+            out.append("<p>" + html.escape(block[1]) + ", ".join(
+                f"<a href='{html.escape(target)}'>{html.escape(label)}</a>" for label, target in block[2]) + "</p>")
     out.append("</body></html>")
     return "\n".join(out) + "\n"
 
@@ -251,11 +283,15 @@ def _scenario_blocks(scenario: str, runs: list[RunResult], out: Path) -> list[Bl
     blocks: list[Block] = [("h", 2, f"Scenario {scenario}")]
     labels = [r.label if is_complete(r.metrics) else f"{r.label} (INCOMPLETE)" for r in runs]
     blocks.append(("p", "Runs: " + ", ".join(f"{r.label} = {r.path}" for r in runs)))
+    replays = [(r.label, r.path / REPLAY_FILE) for r in runs if (r.path / REPLAY_FILE).is_file()]
+    if replays:
+        blocks.append(("links", "Replays (3D, open in a browser): ",
+                       [(label, os.path.relpath(path, out)) for label, path in replays]))
     incomplete = [r.label for r in runs if not is_complete(r.metrics)]
     if incomplete:
         blocks.append(("p", f"INCOMPLETE (never reached the end of its path; its errors are over the part it "
                             f"drove): {', '.join(incomplete)}."))
-    rows = [[key] + [_fmt(r.metrics.get(key)) for r in runs] for key in TABLE_KEYS]
+    rows = [[_key_label(key)] + [_cell(key, r.metrics.get(key)) for r in runs] for key in TABLE_KEYS]
     blocks.append(("table", ["metric"] + labels, rows))
 
     baseline = [r for r in runs if r.metrics.get("method") == BASELINE]
@@ -296,8 +332,8 @@ def _scenario_blocks(scenario: str, runs: list[RunResult], out: Path) -> list[Bl
         blocks.append(("p", f"No run log for {', '.join(missing)}: not in the figures."))
     if with_logs:
         folder = _safe_name(scenario)
-        logs = [RunLog(**{**r.log.__dict__, "method": r.label}) for r in with_logs]
-        figures = write_plots(logs, out / folder, title=scenario)
+        figures = write_plots([r.log for r in with_logs], out / folder, title=scenario,
+                              labels=[r.label for r in with_logs])
         captions = {"errors": "EE position (contour and time) and yaw error over time",
                     "perceptive": "s*, s_b, s_a over time", "top_view": "top view of EE and base paths",
                     "commands": "commands over time"}
@@ -327,16 +363,17 @@ def render_report(run_dirs: Sequence[Path | str], out_dir: Path | str) -> dict[s
     if not run_dirs:
         raise ReportError("compare needs at least one run directory")
     out = Path(out_dir)
+    runs = _unique_labels([load_run(d) for d in run_dirs])  # every run readable before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    runs = _unique_labels([load_run(d) for d in run_dirs])
     by_scenario: OrderedDict[str, list[RunResult]] = OrderedDict()
     for r in runs:
         by_scenario.setdefault(str(r.metrics.get("scenario") or "unnamed"), []).append(r)
     title = "mm comparison: " + ", ".join(by_scenario)
     blocks: list[Block] = [("h", 1, title),
-                           ("p", "Metrics are SI (m, rad, s); definitions in docs/metrics.md. "
+                           ("p", "Errors in mm, other metrics SI (m, rad, s); definitions in docs/metrics.md. "
                                  "Contour error: distance of the EE to the reference path; time error: "
-                                 "distance to the reference at the same time.")]
+                                 "distance to the reference at the same time. Figure colours follow the "
+                                 "method; error axes are logarithmic.")]
     for scenario, scenario_runs in by_scenario.items():
         blocks += _scenario_blocks(scenario, scenario_runs, out)
     md_path = out / "report.md"
