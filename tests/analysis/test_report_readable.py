@@ -99,3 +99,12 @@ def test_demo_refuses_a_directory_it_did_not_make(tmp_path: Path, capsys) -> Non
     (made / "old").write_text("a previous demo's file")
     assert demo.prepare_out(made, force=False) and not (made / "old").exists()  # its own: replaced
     assert demo.prepare_out(mine, force=True) and not (mine / "thesis.tex").exists()  # --force
+
+
+def test_the_report_links_each_runs_replay(tmp_path: Path) -> None:
+    dirs = _demo_like(tmp_path)
+    (dirs[0] / "replay.html").write_text("<html></html>")
+    paths = render_report(dirs, tmp_path / "report")
+    md, page = paths["markdown"].read_text(), paths["html"].read_text()
+    assert "[traditional](../e1_x/traditional/replay.html)" in md
+    assert "href='../e1_x/traditional/replay.html'" in page

@@ -16,7 +16,9 @@ from mm_bringup.metrics import compute_metrics
 
 GRAPH_TOPICS = {"/spacenav/joy", "/mm/ee_twist_desired", "/cmd_vel", "/arm/joint_velocity_command",
                 "/joint_states", "/odom", "/ground_truth/odom", "/clock", "/mm/plan",
-                "/mm/perceptive_reference", "/mm/ee_pose_desired", "/mm/ee_pose_measured", "/mm/status"}
+                "/mm/perceptive_reference", "/mm/ee_pose_desired", "/mm/ee_pose_measured", "/mm/status",
+                "/mm/teleop/active", "/rosout", "/diagnostics", "/robot_description", "/mm/markers",
+                "/mm/controller/last_s_star"}
 
 
 @pytest.fixture(scope="module", params=["perceptive", "traditional"])
@@ -51,6 +53,19 @@ def test_bag_holds_every_graph_topic_and_reads_with_mcap(run: tuple[str, Path, d
     missing = GRAPH_TOPICS - set(counts)
     assert not missing, f"topics missing from the bag: {sorted(missing)}"
     assert counts["/joint_states"] > 100 and np.isfinite(counts["/cmd_vel"])
+    with open(files[0], "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    # Recorded on sim time: a message's log time is its header stamp give or take delivery.
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    lags = []
+    with open(files[0], "rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages(topics=["/joint_states"]):
+            stamp = store.deserialize_cdr(message.data, schema.name).header.stamp
+            lags.append(message.log_time * 1e-9 - (stamp.sec + 1e-9 * stamp.nanosec))
+    assert abs(float(np.median(lags))) < 0.1, f"log time - stamp: median {np.median(lags):.3f} s"
 
 
 def test_bags_decode_with_foxglove_readers_and_the_view_bag_holds_the_whole_tf_tree(
