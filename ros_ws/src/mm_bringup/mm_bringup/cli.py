@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "campaign": ("mm_bringup.campaign", "seeded scenarios x methods in parallel: invariants, summary, failures"),
     "bench": ("mm_bringup.bench", "print the speed benchmarks as JSON"),
     "soak": ("mm_bringup.soak", "long run of the full graph with the recorder"),
+    "stress-suite": ("mm_bringup.stress_suite", "the whole test suite N times on a fresh clone, failures by test"),
 }
 
 
