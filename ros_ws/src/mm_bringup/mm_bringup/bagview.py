@@ -29,7 +29,8 @@ from mm_bringup.mcapbag import BagError, McapBagWriter, jazzy_typestore
 from mm_bringup.robot_geometry import WORLD_FRAME, Edge, RobotGeometry
 from mm_bringup.runlog import RunLog
 
-__all__ = ["VIEW_DIR", "ViewBagReport", "replace_view_bag", "write_view_bag", "TF_TOPIC", "PLAN_PATH_TOPIC", "VIEW_MARKERS_TOPIC"]
+__all__ = ["PLAN_PATH_TOPIC", "TF_TOPIC", "VIEW_DIR", "VIEW_MARKERS_TOPIC", "ViewBagReport", "replace_view_bag",
+           "write_view_bag"]
 
 VIEW_DIR = "view"  # the view bag's directory next to a run's bag/
 TF_TOPIC = "/tf"

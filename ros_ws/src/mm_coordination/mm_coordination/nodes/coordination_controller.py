@@ -7,6 +7,11 @@ latency); with ``trigger: timer`` at ``control_rate_hz``. Either way a watchdog 
 commands when measurements, the plan or s* go stale, so the robot holds still. When the clock runs
 backwards (the stand-in restarted), the node starts over as at start-up (zeros until a new plan).
 
+Topics are relative (``-r __ns:=/robot1`` moves them): ``cmd_vel`` (Twist, or TwistStamped with
+``base_command: twist_stamped``), ``arm/joint_velocity_command`` and/or
+``joint_group_velocity_controller/commands`` (``arm_command``), ``mm/status`` (also on
+``/diagnostics``), ``mm/controller/state`` every cycle and ``mm/controller/last_s_star`` (latched).
+
 Time policy (one for all inputs): staleness is judged by *receive* time on the node clock (sim time
 under the stand-in); header stamps are carried through but never trusted for control.
 
@@ -184,12 +189,14 @@ class CoordinationControllerNode(Node):
         self.get_logger().error(text + ": those endpoints get no messages", throttle_duration_sec=1.0)
 
     def _publisher(self, msg_type, topic: str):
-        events = PublisherEventCallbacks(incompatible_qos=lambda s, t=self.resolve_topic_name(topic): self._on_qos(t, "publisher", s))
+        resolved = self.resolve_topic_name(topic)  # namespace and remappings applied, as users see it
+        events = PublisherEventCallbacks(incompatible_qos=lambda s, t=resolved: self._on_qos(t, "publisher", s))
         return self.create_publisher(msg_type, topic, 10, event_callbacks=events)
 
     def _subscription(self, msg_type, topic: str, callback, qos) -> None:
+        resolved = self.resolve_topic_name(topic)
         events = SubscriptionEventCallbacks(
-            incompatible_qos=lambda s, t=self.resolve_topic_name(topic): self._on_qos(t, "subscription", s))
+            incompatible_qos=lambda s, t=resolved: self._on_qos(t, "subscription", s))
         self.create_subscription(msg_type, topic, callback, qos, event_callbacks=events)
 
     def _input_error(self, text: str) -> None:
