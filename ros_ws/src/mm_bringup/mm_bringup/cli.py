@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("mm_bringup.experiment", "run a scenario with one method, record and score it"),
     "analyze": ("mm_bringup.analysis", "recompute metrics and plots from a bag alone"),
     "compare": ("mm_bringup.report", "side-by-side report of several runs"),
+    "replay": ("mm_bringup.replay", "a self-contained HTML page that replays a run's bag in 3D"),
     "campaign": ("mm_bringup.campaign", "seeded scenarios x methods in parallel: invariants, summary, failures"),
     "bench": ("mm_bringup.bench", "print the speed benchmarks as JSON"),
     "soak": ("mm_bringup.soak", "long run of the full graph with the recorder"),
@@ -37,9 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+    if not argv or argv[0] in ("-h", "--help"):
         parser.print_help()
-        return 0 if not argv or argv[0] in ("-h", "--help") else 2
+        return 0
+    if argv[0] not in COMMANDS:
+        print(f"mm: unknown command '{argv[0]}'; the commands are:", file=sys.stderr)
+        parser.print_help(sys.stderr)
+        return 2
     name = argv[0]
     module_name, help_text = COMMANDS[name]
     try:
