@@ -38,10 +38,11 @@ BRAKING_S = 0.1  # s, joint_limit_braking_s
 COND_SLOW, COND_HALT = 50.0, 150.0
 
 
-def plan_rows(q_path: np.ndarray, duration_s: float, t0: float) -> np.ndarray:
+def plan_rows(q_path: np.ndarray, duration_s: float, t0: float, base_x: float = 0.0) -> np.ndarray:
     """Plan rows (PLAN_FIELDS) of an arm-only motion through ``q_path`` (k, 7) [rad] in ``duration_s`` [s],
-    base at rest at the origin, starting at time ``t0`` [s]."""
-    base = np.zeros(3)
+    base at rest at ``(base_x, 0, 0)`` (where the robot stands: a planner begins at it), starting at time
+    ``t0`` [s]."""
+    base = np.array([base_x, 0.0, 0.0])
     k = len(q_path)
     dt = duration_s / (k - 1)
     poses = [MODEL.ee_pose_in_world(base, q) for q in q_path]
@@ -56,7 +57,7 @@ def plan_rows(q_path: np.ndarray, duration_s: float, t0: float) -> np.ndarray:
     rows = []
     for i, q in enumerate(q_path):
         ee_a = MODEL.ee_pose_in_arm_base(q)
-        rows.append([s[i], t0 + i * dt, *p_ee[i], *quat_from_matrix(poses[i].rotation), 0.0, 0.0, 0.0, 0.0,
+        rows.append([s[i], t0 + i * dt, *p_ee[i], *quat_from_matrix(poses[i].rotation), base_x, 0.0, 0.0, 0.0,
                      *q, *ee_a.translation, *quat_from_matrix(ee_a.rotation), 0.0, 0.0, *qd[i], sdot[i],
                      *v_ee[i], 0.0, 0.0, 0.0])
     return np.array(rows)
@@ -244,7 +245,7 @@ def test_case10_approaching_a_singularity_slows_then_halts(world: World) -> None
 
 def _good_motion(world: World) -> None:
     path = _singular_path()[:150]  # far from the singularity
-    rows = plan_rows(path, 4.0, world.now())
+    rows = plan_rows(path, 4.0, world.now(), world.odom_x)
     world.send_plan(rows)
     _set_on_path(world, path, rows, 20)
 

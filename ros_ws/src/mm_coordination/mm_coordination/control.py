@@ -203,8 +203,8 @@ class ControllerConfig:
     rest_base_speed: float = 0.002
     rest_position_m: float = 0.0003
     rest_angle_rad: float = 0.002
-    rest_deadline_s: float = 1.7
-    rest_hold_s: float = 0.25
+    rest_deadline_s: float = 1.6
+    rest_hold_s: float = 0.5
     base_settle_m: float = 0.15
     base_settle_rad: float = 0.2
 
@@ -646,7 +646,7 @@ class PerceptiveController(Controller):
         cfg = self.config
         length = cfg.characteristic_length_m
         i, _ = plan.segment_at(s_ref)
-        row = plan._rows[min(i + 1, len(plan) - 1)]
+        row = plan.rows[min(i + 1, len(plan) - 1)]
         if estimate.s_b <= estimate.s_a:
             asked = math.hypot(float(row[SL_V_W.start]), length * float(row[SL_V_W.start + 1]))
             achieved = math.hypot(float(measurement.base_velocity[0]), length * float(measurement.base_velocity[1]))
