@@ -80,8 +80,12 @@ def test_off_the_tube_in_angle_is_a_fault(model: WholeBodyModel, plan: Plan) -> 
 def test_a_base_faster_than_its_plan_is_overspeed(model: WholeBodyModel, plan: Plan) -> None:
     sup = Supervisor(model)
     i = len(plan) // 2
-    assert sup.check(plan, at_row(plan, i, velocity=(0.25, 0.0)), command(float(plan.s[i])), 0.0) == ""
-    assert sup.check(plan, at_row(plan, i, velocity=(0.6, 0.0)), command(float(plan.s[i])), 0.01) == "overspeed"
+    s_i = float(plan.s[i])
+    assert sup.check(plan, at_row(plan, i, velocity=(0.25, 0.0)), command(s_i, v=0.25), 0.0) == ""
+    # coasting on its lag under a braking command, or commanded on but not moving (blocked): no fault
+    assert sup.check(plan, at_row(plan, i, velocity=(0.6, 0.0)), command(s_i, v=0.1), 0.01) == ""
+    assert sup.check(plan, at_row(plan, i, velocity=(0.0, 0.0)), command(s_i, v=0.6), 0.02) == ""
+    assert sup.check(plan, at_row(plan, i, velocity=(0.6, 0.0)), command(s_i, v=0.6), 0.03) == "overspeed"
 
 
 def test_a_non_finite_command_is_a_fault(model: WholeBodyModel, plan: Plan) -> None:

@@ -8,8 +8,8 @@ robot it stops is stopped before it breaks them:
 - ``non_finite_command``: a command with a NaN or an infinity;
 - ``off_path``: no sample of the plan's EE path within ``tube_position_m`` and ``tube_angle_rad``
   of the measured EE (the campaign's definition; a tracked match decides in the common case);
-- ``overspeed``: the measured base faster, or turning faster, than the plan itself ever asks
-  near the EE's place on it, plus a margin: a base driving on where the plan stands still;
+- ``overspeed``: the base measured and commanded faster, or turning faster, than the plan itself
+  ever asks near the EE's place on it, plus a margin: a base driven on where the plan stands still;
 - ``moves_after_stop``: a command that is not exactly zero ``stop_grace_s`` after the plan
   stopped (it has not grown, and the reference stands at its end).
 
@@ -136,15 +136,22 @@ class Supervisor:
                 return False
         return True
 
-    def _overspeed(self, plan: Plan, base_velocity: np.ndarray) -> bool:
+    def _overspeed(self, plan: Plan, base_velocity: np.ndarray, command: Command) -> bool:
+        """Whether the base drives on faster than the plan nearby: measured *and* commanded beyond it.
+
+        A base that coasts on its lag under a smaller command is being braked (a new plan begun
+        at a robot still slowing from a fault is no new fault), and a command the base does not
+        follow (blocked) moves nothing: the fault is the robot driven faster than its plan.
+        """
         cfg = self.config
+        speed = min(abs(float(base_velocity[0])), abs(command.v))
+        turn = min(abs(float(base_velocity[1])), abs(command.omega))
         s = plan.s
         lo = int(s.searchsorted(self._s_match - cfg.window_behind_s, side="left"))
         hi = int(s.searchsorted(self._s_match + cfg.window_ahead_s, side="right"))
         hi = max(min(hi, len(plan)), min(lo + 2, len(plan)))
         planned = np.abs(plan.rows[lo:hi, SL_V_W]).max(axis=0)
-        return (abs(float(base_velocity[0])) > planned[0] + cfg.speed_margin_mps
-                or abs(float(base_velocity[1])) > planned[1] + cfg.turn_margin_radps)
+        return speed > planned[0] + cfg.speed_margin_mps or turn > planned[1] + cfg.turn_margin_radps
 
     def _stopped_for(self, plan: Plan, s_ref: float, safe_stop: bool, t_now: float) -> float:
         """How long the plan has stood stopped [s] (0 while it moves)."""
@@ -177,7 +184,7 @@ class Supervisor:
         pose = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm)
         if self._off_path(plan, pose.translation, pose.rotation):
             self.fault = "off_path"
-        elif self._overspeed(plan, measurement.base_velocity):
+        elif self._overspeed(plan, measurement.base_velocity, command):
             self.fault = "overspeed"
         elif (self._stopped_for(plan, command.s_ref, command.safe_stop, t_now) >= self.config.stop_grace_s
               and (command.v != 0.0 or command.omega != 0.0 or np.any(command.qdot_arm))):
