@@ -76,6 +76,7 @@ CONTROLLER_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "lead_max_s": (0.03, 0.001, 10.0),  # m of s
     "lead_ramp_s": (0.01, 0.001, 10.0),  # m of s
     "lead_arm_s": (0.015, 0.001, 10.0),  # m of s
+    "lead_blocked_s": (0.003, 0.0, 10.0),  # m of s
     "measurement_timeout_s": (0.2, 0.01, 5.0),  # s
     "estimate_timeout_s": (0.2, 0.01, 5.0),  # s
     "status_period_s": (0.2, 0.02, 10.0),  # s (graph only)
@@ -429,6 +430,7 @@ class Scenario:
             lead_max_s=lead_max,
             lead_ramp_s=min(float(self.controller_value("lead_ramp_s")), lead_max),
             lead_arm_s=float(self.controller_value("lead_arm_s")),
+            lead_blocked_s=min(float(self.controller_value("lead_blocked_s")), lead_max),
             measurement_timeout_s=float(self.controller_value("measurement_timeout_s")),
             estimate_timeout_s=float(self.controller_value("estimate_timeout_s")),
         )

@@ -75,6 +75,8 @@ PARAMS = [
     ParamSpec("lead_ramp_s", 0.01, "governor ramp width before lead_max_s [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_arm_s", 0.015, "largest lead of the arm's reference over the arm's progress [m]",
               0.001, 10.0, read_only=True),
+    ParamSpec("lead_blocked_s", 0.003, "lead of s_ref over s* while the slower subsystem does not move "
+              "as its plan asks (blocked) [m]", 0.0, 10.0, read_only=True),
     ParamSpec("measurement_timeout_s", 0.2, "older measurements give zero commands [s]", 0.01, 5.0,
               read_only=True),
     ParamSpec("estimate_timeout_s", 0.2, "an older s* gives zero commands [s]", 0.01, 5.0, read_only=True),
@@ -106,7 +108,7 @@ class CoordinationControllerNode(Node):
             controller=ControllerConfig(
                 gain_ee_per_s=p["gain_ee_per_s"], gain_base_per_s=p["gain_base_per_s"],
                 lead_max_s=p["lead_max_s"], lead_ramp_s=min(p["lead_ramp_s"], p["lead_max_s"]),
-                lead_arm_s=p["lead_arm_s"],
+                lead_arm_s=p["lead_arm_s"], lead_blocked_s=min(p["lead_blocked_s"], p["lead_max_s"]),
                 measurement_timeout_s=p["measurement_timeout_s"], estimate_timeout_s=p["estimate_timeout_s"],
             ),
             guards=GuardConfig(
