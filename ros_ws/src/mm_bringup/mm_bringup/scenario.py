@@ -73,10 +73,10 @@ CONTROLLER_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "arm_command": ("joint_state", ("joint_state", "float64_array", "both")),
     "gain_ee_per_s": (5.0, 0.1, 100.0),  # 1/s
     "gain_base_per_s": (2.0, 0.1, 100.0),  # 1/s
-    "lead_max_s": (0.03, 0.001, 10.0),  # m of s
+    "lead_max_s": (0.02, 0.001, 10.0),  # m of s
     "lead_ramp_s": (0.01, 0.001, 10.0),  # m of s
-    "lead_arm_s": (0.015, 0.001, 10.0),  # m of s
-    "lead_blocked_s": (0.003, 0.0, 10.0),  # m of s
+    "lead_arm_s": (0.01, 0.001, 10.0),  # m of s
+    "lead_blocked_s": (0.008, 0.0, 10.0),  # m of s
     "measurement_timeout_s": (0.2, 0.01, 5.0),  # s
     "estimate_timeout_s": (0.2, 0.01, 5.0),  # s
     "status_period_s": (0.2, 0.02, 10.0),  # s (graph only)

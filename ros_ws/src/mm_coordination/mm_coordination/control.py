@@ -185,10 +185,10 @@ class ControllerConfig:
     base_pose_tracking: bool = True
     gain_base_lateral_per_m2: float = 16.0
     gain_arm_nullspace_per_s: float = 1.0
-    lead_max_s: float = 0.03
+    lead_max_s: float = 0.02
     lead_ramp_s: float = 0.01
-    lead_arm_s: float = 0.015
-    lead_blocked_s: float = 0.003
+    lead_arm_s: float = 0.01
+    lead_blocked_s: float = 0.008
     block_min_speed: float = 0.01
     block_filter_s: float = 0.1
     characteristic_length_m: float = 0.3
@@ -756,10 +756,10 @@ class PerceptiveController(Controller):
         u[1] = ju_inv[2] * v + ju_inv[3] * omega
         jac_arm = jac[:, model._arm_idx_v]
         u0 = arm_row[SL_Q_ARM] - q
-        # At the end of a stopped plan the base may rest off its planned pose (base_settle_m), so
-        # the planned joints are no target any more: the pull toward them would keep the arm
-        # moving in its null space for seconds.
-        u0 *= 0.0 if stopped else cfg.gain_arm_nullspace_per_s
+        # The pull toward the planned joints keeps the reference's pace: a robot that waits (a
+        # blocked subsystem, the end of a stopped plan) waits in its null space too, where the base
+        # stands off its planned pose and the planned joints are no target the arm can reach.
+        u0 *= cfg.gain_arm_nullspace_per_s * min(1.0, scale)
         if cfg.arm_resolver.joint_limit_gain > 0.0:
             # Keep off the joint limits (null space only), acting only inside a band near a limit,
             # so that an arm at rest away from its limits stays at rest.

@@ -71,11 +71,11 @@ PARAMS = [
               choices=("joint_state", "float64_array", "both"), read_only=True),
     ParamSpec("gain_ee_per_s", 5.0, "EE pose gain [1/s]", 0.1, 100.0, read_only=True),
     ParamSpec("gain_base_per_s", 2.0, "base (d, theta) gain [1/s]", 0.1, 100.0, read_only=True),
-    ParamSpec("lead_max_s", 0.03, "largest lead of s_ref over s* [m]", 0.001, 10.0, read_only=True),
+    ParamSpec("lead_max_s", 0.02, "largest lead of s_ref over s* [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_ramp_s", 0.01, "governor ramp width before lead_max_s [m]", 0.001, 10.0, read_only=True),
-    ParamSpec("lead_arm_s", 0.015, "largest lead of the arm's reference over the arm's progress [m]",
+    ParamSpec("lead_arm_s", 0.01, "largest lead of the arm's reference over the arm's progress [m]",
               0.001, 10.0, read_only=True),
-    ParamSpec("lead_blocked_s", 0.003, "lead of s_ref over s* while the slower subsystem does not move "
+    ParamSpec("lead_blocked_s", 0.008, "lead of s_ref over s* while the slower subsystem does not move "
               "as its plan asks (blocked) [m]", 0.0, 10.0, read_only=True),
     ParamSpec("measurement_timeout_s", 0.2, "older measurements give zero commands [s]", 0.01, 5.0,
               read_only=True),
