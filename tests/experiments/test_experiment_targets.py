@@ -31,13 +31,12 @@ COMPLETION_SLACK_S = 1.5
 TOLERANCE = 1.05  # 5 % on the contour-error ratios (numerical noise of the physics), stated here
 
 # Misses measured on the stand-in (in process, base measured through ground truth as in the graph):
-E1_REST = ("E1 perceptive: both subsystems at rest 0.53-0.56 s after the block, not 0.5 s, or (in process "
-           "since the exact rest at the plan end changed the start by a few ms) not at all: the blocked base "
-           "creeps ~7 mm/s along the wall and the compensating arm follows at 0.02-0.035 rad/s, at the "
-           "0.02 rad/s rest threshold. The wall stops the base within ~0.08 s; the governor still lets s_ref "
-           "run up to lead_max_s (0.03 m of s) ahead of the stalled s*, so the arm alone carries the EE for "
-           "~0.2 s and then settles at the EE gain (5/s). A lead of 0.02 m rests in 0.35 s but makes E2 "
-           "finish 2.3 s after the baseline (target 1.5 s): docs/coordination.md")
+E1_REST = ("E1 perceptive, in process (2026-12-16, lead_max_s 0.02, lead_blocked_s 8 mm): the rest never holds "
+           "during the block. The wall stops the base at once (measured 0 within 0.1 s) and s_ref holds 11 mm "
+           "ahead of the stalled s*, but the arm keeps moving at 0.015-0.029 rad/s around the metric's 0.02 rad/s "
+           "rest threshold while it holds the EE (not the null-space pull, which now keeps the reference's pace); "
+           "the base is still commanded +0.026 m/s into the wall by its position feedback. Earlier releases "
+           "measured 0.53-0.56 s in the graph: docs/coordination.md")
 
 
 def _metrics(name: str) -> dict[str, dict]:
