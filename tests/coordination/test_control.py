@@ -8,7 +8,7 @@ import pytest
 from mm_coordination.control import ControllerConfig, Measurement, PerceptiveController, dls_solve, make_controller
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.perceptive import Estimate
-from mm_coordination.plan import COL_D, COL_T, SL_BASE, SL_Q_ARM, Plan, PlanGenerator
+from mm_coordination.plan import COL_D, COL_SDOT, COL_T, SL_BASE, SL_Q_ARM, SL_V_W, Plan, PlanGenerator
 from mm_coordination.redundancy import RedundancyResolver, ResolverConfig, saturate_whole_body, velocity_limits
 
 
@@ -164,6 +164,28 @@ def test_governor_holds_within_lead_and_resumes(model: WholeBodyModel, plan: Pla
     assert refs[-1] - refs[-50] < 1e-6 and cmd.status == "governed"  # stopped (< 1 um in 0.5 s)
     cmd = ctrl.step(plan, measurement_at(plan, 50, t=t + 2.0), estimate(s_star + 0.02, t + 2.0), t + 2.0, 0.01)
     assert cmd.s_ref > refs[-1]  # released: moves on by itself
+
+
+def test_lead_shrinks_to_lead_blocked_while_the_slower_subsystem_does_not_move(model: WholeBodyModel, plan: Plan) -> None:
+    """s* frozen in both runs; a base that moves as its plan asks (a lag) lets the reference lead by
+    up to lead_max_s, a base that does not move at all (a wall) holds it within lead_blocked_s."""
+    cfg = ControllerConfig(lead_max_s=0.02, lead_ramp_s=0.01, lead_blocked_s=0.008)
+    s_star = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    asked = plan.rows[50, SL_V_W].copy()
+    assert np.hypot(asked[0], cfg.characteristic_length_m * asked[1]) > cfg.block_min_speed
+    leads = {}
+    for label, velocity in (("lagging", asked), ("blocked", np.zeros(2))):
+        ctrl = make_controller("perceptive", model, cfg)
+        for k in range(300):
+            m = measurement_at(plan, 50, t=t + 0.01 * k)._replace(base_velocity=velocity)
+            cmd = ctrl.step(plan, m, estimate(s_star, t + 0.01 * k), t + 0.01 * k, 0.01)
+        leads[label] = cmd.s_ref - s_star
+    assert cfg.lead_max_s - cfg.lead_ramp_s <= leads["lagging"] <= cfg.lead_max_s + 1e-12, leads
+    # the reference moves on at the plan's pace while the filter learns the block (block_filter_s)
+    sdot = float(plan.rows[50, COL_SDOT])
+    assert leads["blocked"] <= cfg.lead_blocked_s + 2.0 * sdot * cfg.block_filter_s, (leads, sdot)
+    assert leads["blocked"] < leads["lagging"] - 0.005, leads
 
 
 def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
