@@ -1,4 +1,5 @@
-"""E1 through the real graph and in process: the two runners agree within stated tolerances, and
+"""The real graph and the in-process runner agree within stated tolerances (they call the same
+cycle objects), on E1, on E1 with the arm blocked and on another operator's E2 stream; and
 re-analysing the graph run's bag reproduces the metrics the run wrote."""
 
 from __future__ import annotations
@@ -38,6 +39,23 @@ def test_graph_and_inprocess_agree_on_e1(runs: dict) -> None:
         assert block["error_growth_m"] is not None and block["error_growth_m"] <= 1e-3, block
 
 
+@pytest.mark.parametrize("scenario", ["e1_arm_blocked", "e2_seed_3"])
+def test_graph_and_inprocess_agree_on_an_arm_block_and_another_operator(tmp_path: Path, scenario: str) -> None:
+    """Stated tolerances (measured: in process and on the graph within a few mm of each other;
+    an arm pressed against a slab is a contact, so the graph's extra latency shows there): both
+    runners reach the plan's end, and their RMS contour errors differ by at most 10 mm."""
+    graph = compute_metrics(run_experiment(scenario, "perceptive", tmp_path / "graph", runner="graph",
+                                           progress=lambda _: None))
+    inproc = compute_metrics(run_experiment(scenario, "perceptive", tmp_path / "inprocess", runner="inprocess",
+                                            progress=lambda _: None))
+    print(f"{scenario}: graph {graph['final_path_progress']:.3f} / {1000 * graph['rms_contour_error_m']:.2f} mm, "
+          f"in process {inproc['final_path_progress']:.3f} / {1000 * inproc['rms_contour_error_m']:.2f} mm")
+    assert abs(graph["final_path_progress"] - inproc["final_path_progress"]) <= PROGRESS_TOL, (graph, inproc)
+    assert abs(graph["rms_contour_error_m"] - inproc["rms_contour_error_m"]) <= CONTOUR_RMS_TOL_M, (graph, inproc)
+    for metrics in (graph, inproc):
+        assert metrics["completion_time_s"] is not None, metrics
+
+
 def test_analysis_of_the_bag_reproduces_the_run_metrics(runs: dict) -> None:
     run_dir: Path = runs["dir"] / "graph"
     written = json.loads((run_dir / "metrics.json").read_text())
@@ -59,6 +77,6 @@ def test_graph_runner_waits_for_every_sim_time_node_and_the_recorder() -> None:
     on_clock = [spec.name for spec in rest.enabled_nodes if spec.use_sim_time]
     assert on_clock and "pybullet_sim" not in on_clock
     params = dict(sim.node("pybullet_sim").parameters)
-    assert params["start_clock_subscribers"] == len(on_clock) + 1
+    assert params["start_clock_subscribers"] == len(on_clock) + 2  # the recorder on sim time: 2
     assert params["real_time_factor"] == 2.0
     assert dict(rest.node("motion_plan").parameters)["rate_hz"] == 25.0

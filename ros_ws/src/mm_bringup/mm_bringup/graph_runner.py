@@ -6,6 +6,7 @@ every one of them (and the recorder) subscribes to its /clock, and the whole gra
 at sim time 0, on the scenario's timeline. The run ends at the scenario's duration in
 sim time; the graph is stopped, the bag closed, and the run is scored from the bag alone (the same
 code as ``mm analyze``), so a graph run and an analysed real-robot bag are scored identically.
+``out/view`` is the bag's copy with ``/tf`` and the robot (:mod:`mm_bringup.bagview`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import yaml
 
 from mm_bringup.analysis import write_run
 from mm_bringup.bagread import read_bag
+from mm_bringup.bagview import VIEW_DIR, write_view_bag
 from mm_bringup.graph_config import parse_graph_config
 from mm_bringup.launcher import Graph, default_config_path
 from mm_bringup.runlog import RunLog
@@ -74,7 +76,8 @@ def _configs(run: GraphRun) -> tuple[Any, Any]:
     sim_nodes = [n for n in nodes if n["name"] == SIM_NODE]
     for node in sim_nodes:
         node["parameters"]["real_time_factor"] = float(run.real_time_factor)
-        node["parameters"].setdefault("start_clock_subscribers", on_sim_time + 1)
+        # + 2: the recorder runs on sim time (its clock and its recording of /clock)
+        node["parameters"].setdefault("start_clock_subscribers", on_sim_time + 2)
     sim = parse_graph_config({"graph": {**data["graph"], "name": "stand-in", "nodes": sim_nodes}}, source)
     return rest, sim
 
@@ -122,7 +125,8 @@ def _wait_for_sim_time(duration_s: float, wall_timeout_s: float, graphs: list[Gr
 def _start_recorder(bag_dir: Path, log_path: Path) -> subprocess.Popen:
     log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed with the process
     return subprocess.Popen(
-        [sys.executable, "-m", "mm_bringup.recorder", "--out", str(bag_dir)],
+        # on sim time: receive times and header stamps on one clock
+        [sys.executable, "-m", "mm_bringup.recorder", "--out", str(bag_dir), "--use-sim-time"],
         stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ), start_new_session=True,
     )
 
@@ -170,4 +174,5 @@ def run_graph(run: GraphRun, out_dir: Path | str, progress: Callable[[str], None
         raise GraphRunError(f"recorder exited with code {code}; see {logs / 'recorder.log'}")
     log = read_bag(bag_dir, scenario=run.scenario, method=run.method)
     write_run(log, out)
+    write_view_bag(bag_dir, out / VIEW_DIR, log)  # the copy that opens in Foxglove with the robot in 3D
     return log

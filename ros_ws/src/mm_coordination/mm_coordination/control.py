@@ -148,6 +148,12 @@ class ControllerConfig:
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
         lead_arm_s: Largest lead of the arm's own reference over the arm's measured progress s_a
             [m of s].
+        lead_blocked_s: The reference's lead over s* while the slower subsystem is commanded and
+            does not move (blocked) [m of s]; it grows to ``lead_max_s`` as that one follows.
+        block_min_speed: Below this speed in its plan [m/s of (v, L omega), or m/s of s] a
+            subsystem is not asked to move, so not blocked.
+        block_filter_s: Time constant of the responsiveness filter [s].
+        characteristic_length_m: L weighing the base's turn rate against its speed [m].
         end_decel_s_per_s2: Deceleration of s_ref into the plan end [m/s^2 of s].
         measurement_timeout_s: Older measurements give the safe state [s].
         estimate_timeout_s: Older s* estimates give the safe state [s].
@@ -179,9 +185,13 @@ class ControllerConfig:
     base_pose_tracking: bool = True
     gain_base_lateral_per_m2: float = 16.0
     gain_arm_nullspace_per_s: float = 1.0
-    lead_max_s: float = 0.03
+    lead_max_s: float = 0.02
     lead_ramp_s: float = 0.01
-    lead_arm_s: float = 0.015
+    lead_arm_s: float = 0.01
+    lead_blocked_s: float = 0.008
+    block_min_speed: float = 0.01
+    block_filter_s: float = 0.1
+    characteristic_length_m: float = 0.3
     end_decel_s_per_s2: float = 1.0
     measurement_timeout_s: float = 0.2
     estimate_timeout_s: float = 0.2
@@ -205,6 +215,10 @@ class ControllerConfig:
             "lead_max_s",
             "lead_ramp_s",
             "lead_arm_s",
+            "lead_blocked_s",
+            "block_min_speed",
+            "block_filter_s",
+            "characteristic_length_m",
             "end_decel_s_per_s2",
             "measurement_timeout_s",
             "estimate_timeout_s",
@@ -222,6 +236,8 @@ class ControllerConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         if not (math.isfinite(self.gain_arm_nullspace_per_s) and self.gain_arm_nullspace_per_s >= 0.0):
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
+        if self.lead_blocked_s > self.lead_max_s:
+            raise ValueError(f"lead_blocked_s ({self.lead_blocked_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.lead_ramp_s > self.lead_max_s:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.nullspace_every < 1:
@@ -575,6 +591,9 @@ class PerceptiveController(Controller):
         super().reset()
         self._resolver = RedundancyResolver(self.config.arm_resolver)
         self._s_ref: float | None = None
+        self._rate_ref = 0.0
+        self._s_a_prev: float | None = None
+        self._response = 1.0  # the slower subsystem's responsiveness, filtered
         self._arm_guarded = False
 
     def arm_guarded(self, guarded: bool) -> None:
@@ -611,6 +630,34 @@ class PerceptiveController(Controller):
             return self._resolver.solve(jacobian, twist, u0)
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
+
+    def _lead(self, plan: Plan, s_ref: float, estimate: Estimate, measurement: Measurement, dt: float) -> float:
+        """How far the reference may lead s* now [m of s]: ``lead_max_s`` while the slower subsystem
+        moves as its plan asks, down to ``lead_blocked_s`` while it does not move at all.
+
+        A lagging subsystem moves, only slower: the other may run ahead and the arm absorbs the
+        difference. A blocked one (an obstacle, or a heavy base's dead start) does not move: the
+        other stops close by. The slower subsystem's responsiveness is what it does over what its
+        plan asks at the reference: the base's measured (v, L omega) against the plan's, the
+        arm's measured progress rate against the plan's pace; low-passed over ``block_filter_s``
+        so that a moment of stillness is no block. A plan that asks for no motion there (the
+        operator paused) blocks nothing.
+        """
+        cfg = self.config
+        length = cfg.characteristic_length_m
+        i, _ = plan.segment_at(s_ref)
+        row = plan.rows[min(i + 1, len(plan) - 1)]
+        if estimate.s_b <= estimate.s_a:
+            asked = math.hypot(float(row[SL_V_W.start]), length * float(row[SL_V_W.start + 1]))
+            achieved = math.hypot(float(measurement.base_velocity[0]), length * float(measurement.base_velocity[1]))
+        else:
+            asked = float(row[COL_SDOT])
+            achieved = (estimate.s_a - self._s_a_prev) / dt if self._s_a_prev is not None else asked
+        self._s_a_prev = estimate.s_a
+        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
+        alpha = min(1.0, dt / cfg.block_filter_s)
+        self._response += alpha * (response - self._response)
+        return cfg.lead_blocked_s + (cfg.lead_max_s - cfg.lead_blocked_s) * self._response
 
     def _governed(self, plan: Plan, sigma: float, progress: float, lead: float,
                   dt: float) -> tuple[float, float, float, int]:
@@ -649,10 +696,12 @@ class PerceptiveController(Controller):
             return self._zero("invalid_measurement", self._s_ref or 0.0)
         if plan.s_end <= 0.0:
             return self._hold(plan, 0.0, dt)
-        # The reference of both subsystems, held within lead_max_s of s*: it waits for the slower one.
+        # The reference of both subsystems, held within a lead of s*: it waits for the slower one.
         s_prev = self._s_ref if self._s_ref is not None else estimate.s_star
-        s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, cfg.lead_max_s, dt)
+        lead = self._lead(plan, s_prev, estimate, measurement, dt)
+        s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, lead, dt)
         self._s_ref = s_ref
+        self._rate_ref = rate_ref
         if s_ref >= plan.s_end:
             status = "end_of_plan"
         elif ratio < 1.0:
@@ -707,10 +756,10 @@ class PerceptiveController(Controller):
         u[1] = ju_inv[2] * v + ju_inv[3] * omega
         jac_arm = jac[:, model._arm_idx_v]
         u0 = arm_row[SL_Q_ARM] - q
-        # At the end of a stopped plan the base may rest off its planned pose (base_settle_m), so
-        # the planned joints are no target any more: the pull toward them would keep the arm
-        # moving in its null space for seconds.
-        u0 *= 0.0 if stopped else cfg.gain_arm_nullspace_per_s
+        # The pull toward the planned joints keeps the reference's pace: a robot that waits (a
+        # blocked subsystem, the end of a stopped plan) waits in its null space too, where the base
+        # stands off its planned pose and the planned joints are no target the arm can reach.
+        u0 *= cfg.gain_arm_nullspace_per_s * min(1.0, scale)
         if cfg.arm_resolver.joint_limit_gain > 0.0:
             # Keep off the joint limits (null space only), acting only inside a band near a limit,
             # so that an arm at rest away from its limits stays at rest.
