@@ -591,7 +591,6 @@ class PerceptiveController(Controller):
         super().reset()
         self._resolver = RedundancyResolver(self.config.arm_resolver)
         self._s_ref: float | None = None
-        self._rate_ref = 0.0
         self._s_a_prev: float | None = None
         self._response = 1.0  # the slower subsystem's responsiveness, filtered
         self._arm_guarded = False
@@ -701,7 +700,6 @@ class PerceptiveController(Controller):
         lead = self._lead(plan, s_prev, estimate, measurement, dt)
         s_ref, rate_ref, ratio, segment = self._governed(plan, s_prev, estimate.s_star, lead, dt)
         self._s_ref = s_ref
-        self._rate_ref = rate_ref
         if s_ref >= plan.s_end:
             status = "end_of_plan"
         elif ratio < 1.0:

@@ -74,10 +74,13 @@ class SupervisorConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
 
 
-def _angle(quat_a: np.ndarray, quat_b: np.ndarray) -> float:
-    """The angle between two orientations given as unit quaternions [rad]."""
-    norm = float(np.linalg.norm(quat_a) * np.linalg.norm(quat_b))
-    return 2.0 * math.acos(min(1.0, abs(float(np.dot(quat_a, quat_b))) / norm)) if norm > 0.0 else math.pi
+def _angles(quats: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """The angles between the orientations ``quats`` (k, 4) and ``quat`` (4,): 2 acos |<q1, q2>| [rad].
+
+    The plan's quaternions are normalised here (an interpolated row need not be unit).
+    """
+    dots = np.abs(quats @ quat) / (np.linalg.norm(quats, axis=1) * np.linalg.norm(quat))
+    return 2.0 * np.arccos(np.clip(dots, 0.0, 1.0))
 
 
 class Supervisor:
@@ -121,16 +124,13 @@ class Supervisor:
         self._s_match = match.s_best
         row = plan.at(match.s_best, self._row).row
         if (float(np.linalg.norm(row[SL_P_EE_W] - position)) <= cfg.tube_position_m
-                and _angle(row[SL_QUAT_EE_W], quat) <= cfg.tube_angle_rad):
+                and float(_angles(row[None, SL_QUAT_EE_W], quat)[0]) <= cfg.tube_angle_rad):
             return False
         rows = plan.rows
         distance = np.linalg.norm(rows[:, SL_P_EE_W] - position, axis=1)
         near = np.flatnonzero(distance <= cfg.tube_position_m)
         if near.size:
-            # the angle between unit quaternions: 2 acos |<q1, q2>|
-            quats = rows[near, SL_QUAT_EE_W]
-            dots = np.abs(quats @ quat) / np.linalg.norm(quats, axis=1)
-            inside = near[2.0 * np.arccos(np.clip(dots, 0.0, 1.0)) <= cfg.tube_angle_rad]
+            inside = near[_angles(rows[near, SL_QUAT_EE_W], quat) <= cfg.tube_angle_rad]
             if inside.size:
                 self._s_match = float(plan.s[inside[np.argmin(distance[inside])]])
                 return False
