@@ -296,3 +296,48 @@ def test_guarded_arm_does_not_scale_the_base_to_nothing(model: WholeBodyModel, p
     limits = velocity_limits(model)
     assert np.all(np.abs(cmd.qdot_arm) <= limits[2:] + 1e-12)
     assert abs(cmd.v) + abs(cmd.omega) > 0.02, (cmd.v, cmd.omega)
+
+
+def test_arm_resolution_keeps_the_joint_bounds_and_the_task(model: WholeBodyModel, plan: Plan) -> None:
+    """A joint held at its bound (a joint at its limit) leaves the task to the other joints: the EE
+    twist is the same as without the bound, and the held joint stays within it."""
+    i = 150
+    t = float(plan.rows[i, COL_T])
+    m = measurement_at(plan, i)
+    s = float(plan.s[i])
+    free = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
+    cmd_free = free.step(plan, m, estimate(s, t), t, 0.01)
+    j = int(np.argmax(np.abs(cmd_free.qdot_arm)))
+    assert abs(cmd_free.qdot_arm[j]) > 1e-3
+    low, high = np.full(7, -np.inf), np.full(7, np.inf)
+    if cmd_free.qdot_arm[j] > 0.0:
+        high[j] = 0.0
+    else:
+        low[j] = 0.0
+    bounded = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
+    bounded.arm_bounds(low, high)
+    cmd = bounded.step(plan, m, estimate(s, t), t, 0.01)
+    assert cmd.qdot_arm[j] == 0.0
+    jac = model.jacobian_arm_world(m.base_pose, m.q_arm)
+    np.testing.assert_allclose(jac @ cmd.qdot_arm, jac @ cmd_free.qdot_arm, atol=1e-9)
+    assert np.abs(cmd.qdot_arm - cmd_free.qdot_arm).max() > 1e-3  # the other joints took over
+
+
+def test_a_stretching_arm_turns_the_base_toward_centring_it(model: WholeBodyModel, plan: Plan) -> None:
+    """Short of the singularity guard, the base already works in part to unstretch the arm: its
+    command lies between pure pose tracking and the guarded (fully centring) law."""
+    i = 150
+    t = float(plan.rows[i, COL_T])
+    row = plan.rows[i]
+    q = row[SL_Q_ARM].copy()
+    q[3] -= 0.4  # elbow opened: the EE is farther out than planned
+    m = Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+    s = float(plan.s[i])
+    commands = {}
+    for name, config in (("tracking", ControllerConfig(acceleration_limits=False, centre_cond_from=999.0)),
+                         ("default", ControllerConfig(acceleration_limits=False)),
+                         ("guarded", ControllerConfig(acceleration_limits=False))):
+        ctrl = make_controller("perceptive", model, config)
+        ctrl.arm_guarded(name == "guarded")
+        commands[name] = ctrl.step(plan, m, estimate(s, t), t, 0.01).v
+    assert commands["tracking"] + 1e-3 < commands["default"] < commands["guarded"] - 1e-3, commands

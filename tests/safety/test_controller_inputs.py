@@ -225,7 +225,7 @@ def test_case10_approaching_a_singularity_slows_then_halts(world: World) -> None
         s = np.linalg.svd(MODEL.jacobian_arm_world(np.zeros(3), path[i]), compute_uv=False)
         conds.append(s[0] / s[-1] if s[-1] > 0 else math.inf)
     conds = np.array(conds)
-    speeds = {}
+    speeds, rises = {}, {}
     for label, cond in (("ok", 20.0), ("slowing", 0.5 * (COND_SLOW + COND_HALT)), ("halted", 1.3 * COND_HALT)):
         i = int(np.argmin(np.abs(conds - cond)))
         _set_on_path(world, path, rows, i)
@@ -234,13 +234,26 @@ def test_case10_approaching_a_singularity_slows_then_halts(world: World) -> None
                                 >= world.s_star - 1e-3, 15.0, every=world.publish_state), world.last_status()
         world.run(0.5)
         status = world.last_status()
-        speeds[label] = float(np.linalg.norm(world.arm_cmd()))
+        qdot = world.arm_cmd()
+        speeds[label] = float(np.linalg.norm(qdot))
+        rises[label] = _condition_rate(path[i], qdot)
         assert status["singularity"] == label, (label, str(status))
         if label != "ok":
             assert "singularity" in status["_message"]
     assert speeds["ok"] > 0.01, speeds
     assert 0.0 < speeds["slowing"] < speeds["ok"], speeds
-    assert speeds["halted"] == 0.0, speeds
+    # Slowing still moves into the singularity, slower; halted, what is left of the command (the
+    # arm holding the EE) no longer raises the condition number, to first order.
+    assert rises["slowing"] > 0.0, rises
+    assert rises["halted"] <= 1e-3 * rises["slowing"], rises
+
+
+def _condition_rate(q: np.ndarray, qdot: np.ndarray, h: float = 1e-6) -> float:
+    """d cond / dt along the arm command ``qdot`` at ``q`` (central difference) [1/s]."""
+    def cond(x: np.ndarray) -> float:
+        s = np.linalg.svd(MODEL.jacobian_arm_world(np.zeros(3), x), compute_uv=False)
+        return float(s[0] / s[-1])
+    return (cond(q + h * qdot) - cond(q - h * qdot)) / (2.0 * h)
 
 
 def _good_motion(world: World) -> None:

@@ -178,6 +178,12 @@ class ControllerConfig:
             base this close to its planned end pose is no longer corrected (the arm holds the EE
             through the measured base); the nonholonomic tracker cannot remove a lateral error at
             zero feedforward speed and would otherwise nudge the base forever.
+        centre_cond_from, centre_cond_full: ``perceptive`` laws: as the arm Jacobian's condition
+            number rises from the first to the second (log scale), the base law turns from tracking
+            its planned pose to centring the arm (the EE where the plan has it in base_link), fully
+            while the singularity guard acts. The arm absorbs the base's pose error (a skid-steer
+            slips sideways in every turn) until it runs out of reach; a base that only corrected its
+            own pose would let it get there [-].
     """
 
     gain_ee_per_s: float = 5.0
@@ -207,6 +213,8 @@ class ControllerConfig:
     rest_hold_s: float = 0.5
     base_settle_m: float = 0.15
     base_settle_rad: float = 0.2
+    centre_cond_from: float = 15.0
+    centre_cond_full: float = 1000.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -242,6 +250,9 @@ class ControllerConfig:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.nullspace_every < 1:
             raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
+        if not (math.isfinite(self.centre_cond_full) and 1.0 <= self.centre_cond_from < self.centre_cond_full):
+            raise ValueError(f"need 1 <= centre_cond_from < centre_cond_full, got {self.centre_cond_from}, "
+                             f"{self.centre_cond_full}")
 
 
 def dls_solve(config: ResolverConfig, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
@@ -317,6 +328,7 @@ class Controller:
         self._arm_buf = np.empty(ROW_SIZE)
         self._error = np.empty(6)
         self._abs = np.empty(model.n_u)
+        self._arm_bounds: tuple[np.ndarray, np.ndarray] | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -339,6 +351,12 @@ class Controller:
         elif self._t_at_end is None:
             self._t_at_end = t_now
         return at_end and t_now - self._t_plan_end_changed >= self.config.rest_hold_s
+
+    def arm_bounds(self, low: np.ndarray | None, high: np.ndarray | None = None) -> None:
+        """The arm joint velocities [rad/s] the joint-limit guard will let through this cycle (None:
+        no bounds). The perceptive laws resolve their arm task within them."""
+        self._arm_bounds = None if low is None or high is None else (np.asarray(low, dtype=float),
+                                                                     np.asarray(high, dtype=float))
 
     def arm_guarded(self, guarded: bool) -> None:
         """The singularity guard slowed or halted the arm in the last cycle (see the perceptive laws;
@@ -599,8 +617,9 @@ class PerceptiveController(Controller):
         """The singularity guard slowed or halted the arm in the last cycle (it runs after the law).
 
         Then s_a, and with it s* and the governed reference, can stall: the base would wait at its
-        planned pose for an arm that cannot move. While guarded, the base instead works to bring the
-        EE back to where the plan has it relative to the base (see ``_centre_arm``).
+        planned pose for an arm that cannot move. While guarded, the base instead works fully to
+        bring the EE back to where the plan has it relative to the base (see ``_centre_arm``; short
+        of the guard it does so in part, as the arm stretches: ``_stretch``).
         """
         self._arm_guarded = bool(guarded)
 
@@ -616,12 +635,46 @@ class PerceptiveController(Controller):
         reach = max(math.hypot(x_meas, y_meas), 0.3)
         return v_ff + k_b * (x_meas - x_plan), omega_ff + k_b * (y_meas - y_plan) / reach
 
+    def _stretch(self, jac_arm: np.ndarray) -> float:
+        """How far the base law turns from tracking its planned pose to centring the arm, in [0, 1]:
+        0 up to ``centre_cond_from``, 1 at ``centre_cond_full`` (log scale of the arm Jacobian's
+        condition number)."""
+        cfg = self.config
+        sigma = np.linalg.svd(jac_arm, compute_uv=False)
+        if not sigma[-1] > 0.0:
+            return 1.0
+        cond = float(sigma[0] / sigma[-1])
+        if not cond > cfg.centre_cond_from:
+            return 0.0
+        return min(1.0, math.log(cond / cfg.centre_cond_from) / math.log(cfg.centre_cond_full / cfg.centre_cond_from))
+
     @property
     def s_ref(self) -> float | None:
         """The governed reference [m of s] (None before the first valid step)."""
         return self._s_ref
 
     def _solve_arm(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
+        """The arm's joint rates for ``twist``, within the joint bounds the cycle set (see
+        :meth:`Controller.arm_bounds`).
+
+        Joints the resolution drives past their bounds (a joint at its limit) are held at the bound,
+        and the task, less what they give, is resolved again over the other joints: they take over,
+        instead of the limit guard clipping the command afterwards and the EE losing that motion.
+        """
+        qdot = self._solve_arm_once(jacobian, twist, u0)
+        if self._arm_bounds is None:
+            return qdot
+        low, high = self._arm_bounds
+        held = (qdot < low) | (qdot > high)
+        if not held.any() or held.all():
+            return qdot
+        fixed = np.clip(qdot, low, high)
+        free = ~held
+        rest = twist - jacobian[:, held] @ fixed[held]
+        fixed[free] = self._solve_arm_once(jacobian[:, free], rest, u0[free])
+        return fixed
+
+    def _solve_arm_once(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         cfg = self.config.arm_resolver
         try:
             if cfg.method == "dls" and cfg.weights is None:
@@ -747,12 +800,15 @@ class PerceptiveController(Controller):
         # arm: one FK + Jacobian pass; columns (v, omega) of J_b J_adm and the arm columns
         q = measurement.q_arm
         jac, pose = model._jacobian_and_pose(base_pose, q)
-        if self._arm_guarded:
-            v, omega = self._centre_arm(row, base_pose, pose.translation, v_ff, omega_ff)
+        jac_arm = jac[:, model._arm_idx_v]
+        weight = 1.0 if self._arm_guarded else self._stretch(jac_arm)
+        if weight > 0.0:  # the more stretched the arm, the more the base unstretches it
+            v_c, omega_c = self._centre_arm(row, base_pose, pose.translation, v_ff, omega_ff)
+            v += weight * (v_c - v)
+            omega += weight * (omega_c - omega)
         ju_inv = self._ju_inv
         u[0] = ju_inv[0] * v + ju_inv[1] * omega
         u[1] = ju_inv[2] * v + ju_inv[3] * omega
-        jac_arm = jac[:, model._arm_idx_v]
         u0 = arm_row[SL_Q_ARM] - q
         # The pull toward the planned joints keeps the reference's pace: a robot that waits (a
         # blocked subsystem, the end of a stopped plan) waits in its null space too, where the base

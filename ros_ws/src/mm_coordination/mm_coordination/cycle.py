@@ -12,8 +12,8 @@ does what the graph does. Per call, in order:
    time-indexed baseline, the plan) is there;
 5. the control law (:mod:`mm_coordination.control`);
 6. the guards after the law (:mod:`mm_coordination.safety`): arm motion toward a joint limit stops
-   at a margin; arm motion that raises the arm Jacobian's condition number is slowed, then halted
-   (the base stays free);
+   at a margin; the part of the arm's motion that raises the arm Jacobian's condition number is
+   slowed, then halted (the rest of the arm and the base stay free);
 7. the supervisor (:mod:`mm_coordination.supervisor`), independent of the law: a robot that
    leaves its plan (off the path, faster than the plan, moving after it stopped, a non-finite
    command) is braked to zero with ``fault: <name>``, and the caller ends the plan.
@@ -35,6 +35,9 @@ from mm_coordination.safety import JointLimitGuard, SingularityGuard, condition_
 from mm_coordination.supervisor import Supervisor, SupervisorConfig
 
 __all__ = ["CycleOutput", "ControlCycle", "ControlCycleConfig", "GuardConfig", "PLAN_COPY_LAG_S"]
+
+#: Joint step of the condition number's finite-difference gradient (singularity guard) [rad].
+SINGULARITY_GRADIENT_STEP_RAD = 1e-5
 
 #: The controller's copy of the plan may trail the estimator's by a chunk (10 Hz) or two [m of s].
 PLAN_COPY_LAG_S = 0.05
@@ -194,6 +197,10 @@ class ControlCycle:
                 self._d_offset = plan.at(min(s0, plan.s_end)).d - measurement.d
             if self._d_offset:
                 measurement = measurement._replace(d=measurement.d + self._d_offset)
+        if measurement is not None and np.isfinite(measurement.q_arm).all():
+            self.controller.arm_bounds(*self.limit_guard.bounds(measurement.q_arm))
+        else:
+            self.controller.arm_bounds(None)
         command = self.controller.step(plan, measurement, estimate, t_now, dt)
         limit_joints: tuple[int, ...] = ()
         singularity, condition = "ok", math.nan
@@ -212,6 +219,31 @@ class ControlCycle:
         self.last = CycleOutput(command, dt, estimate, limit_joints, singularity, condition, fault)
         return self.last
 
+    def _slowed(self, base_pose: np.ndarray, q_arm: np.ndarray, qdot: np.ndarray, scale: float,
+                cond_now: float) -> np.ndarray:
+        """``qdot`` with its component along the condition number's gradient scaled by ``scale``.
+
+        The gradient is taken by forward differences (one Jacobian per joint), only while the guard
+        acts. A non-finite condition number, or no gradient, scales the whole command.
+        """
+        if scale >= 1.0:
+            return qdot
+        if not math.isfinite(cond_now):
+            return qdot * scale
+        step = SINGULARITY_GRADIENT_STEP_RAD
+        gradient = np.empty(len(q_arm))
+        for i in range(len(q_arm)):
+            ahead = q_arm.copy()
+            ahead[i] += step
+            gradient[i] = (condition_number(self.model.jacobian_arm_world(base_pose, ahead)) - cond_now) / step
+        norm2 = float(gradient @ gradient)
+        if not (math.isfinite(norm2) and norm2 > 0.0):
+            return qdot * scale
+        rise = float(gradient @ qdot)
+        if rise <= 0.0:
+            return qdot
+        return qdot - (1.0 - scale) * (rise / norm2) * gradient
+
     def _guard(self, command: Command, measurement: Measurement) -> tuple[Command, tuple[int, ...], str, float]:
         """Joint-limit and singularity guards on one command."""
         q_arm, base_pose = measurement.q_arm, measurement.base_pose
@@ -227,9 +259,11 @@ class ControlCycle:
         self.controller.arm_guarded(sing.state != "ok")  # next cycle the base unstretches the arm
         if not verdict.stopped and sing.scale == 1.0:
             return command, (), sing.state, sing.condition
-        # Only the arm's motion into the singularity is scaled: the base stays free to carry the arm
-        # back into its workspace (scaling the base too deadlocks a stretched arm, see docs/safety.md).
-        qdot = qdot * sing.scale
+        # Only the arm's motion into the singularity is scaled, and of it only the part that raises
+        # the condition number: the rest of the arm keeps holding the EE while the base carries the
+        # arm back into its workspace (scaling the base too deadlocks a stretched arm, and halting
+        # the whole arm lets the base drag the EE off its path: docs/safety.md).
+        qdot = self._slowed(base_pose, q_arm, qdot, sing.scale, cond_now)
         self.controller.sent(np.concatenate([np.asarray(command.u_wheels, dtype=float), qdot]))
         status = command.status
         joints = self.model.params.arm_joints

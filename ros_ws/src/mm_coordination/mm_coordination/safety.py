@@ -181,6 +181,14 @@ class JointLimitGuard:
         self.margin_rad = float(margin_rad)
         self.braking_time_s = float(braking_time_s)
 
+    def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high): the joint velocities [rad/s] this guard lets through at the positions ``q``
+        (finite ``q``); low <= 0 <= high."""
+        q = np.asarray(q, dtype=float)
+        high = np.maximum((self.upper - self.margin_rad - q) / self.braking_time_s, 0.0)
+        low = np.minimum((self.lower + self.margin_rad - q) / self.braking_time_s, 0.0)
+        return low, high
+
     def apply(self, q: np.ndarray, qdot: np.ndarray) -> LimitVerdict:
         """Filter a joint velocity command.
 
@@ -198,8 +206,7 @@ class JointLimitGuard:
             np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))
         ):
             return LimitVerdict(np.zeros(self.lower.shape), tuple(range(self.lower.size)))
-        high = np.maximum((self.upper - self.margin_rad - q) / self.braking_time_s, 0.0)
-        low = np.minimum((self.lower + self.margin_rad - q) / self.braking_time_s, 0.0)
+        low, high = self.bounds(q)
         out = np.clip(qdot, low, high)
         # Report a joint only when it is close to its margin (the braking zone), not for every
         # small clip far from the limit.
@@ -225,7 +232,7 @@ class SingularityVerdict:
     """Result of :meth:`SingularityGuard.factor`.
 
     Attributes:
-        scale: Factor for the whole command, in [0, 1].
+        scale: Factor for the part of the arm command that raises the condition number, in [0, 1].
         state: ``"ok"``, ``"slowing"`` or ``"halted"``.
         condition: The current condition number.
     """
@@ -238,10 +245,11 @@ class SingularityVerdict:
 class SingularityGuard:
     """Slows, then halts, motion that drives the arm into a singularity (case 10).
 
-    While the condition number rises (the commanded motion increases it), the arm command is
-    scaled by ``(cond_halt - cond) / (cond_halt - cond_slow)`` clipped to [0, 1]: full speed below
-    ``cond_slow``, zero at and beyond ``cond_halt``. Motion that lowers the condition number is not
-    scaled, so the robot can always back out.
+    While the condition number rises (the commanded motion increases it), the motion that raises
+    it is scaled by ``(cond_halt - cond) / (cond_halt - cond_slow)`` clipped to [0, 1]: full speed
+    below ``cond_slow``, zero at and beyond ``cond_halt``. Motion that lowers the condition number
+    is not scaled, so the robot can always back out. (``ControlCycle`` applies the scale to the
+    command's component along the condition number's gradient.)
 
     Args:
         cond_slow: Condition number where slowing starts [-].

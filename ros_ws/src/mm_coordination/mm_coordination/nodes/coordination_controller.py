@@ -89,6 +89,8 @@ PARAMS = [
               choices=("twist", "twist_stamped"), read_only=True),
     ParamSpec("gain_ee_per_s", 5.0, "EE pose gain [1/s]", 0.1, 100.0, read_only=True),
     ParamSpec("gain_base_per_s", 2.0, "base (d, theta) gain [1/s]", 0.1, 100.0, read_only=True),
+    ParamSpec("gain_base_lateral_per_m2", 16.0, "perceptive base: lateral-error gain of the pose "
+              "tracking law [1/m^2]", 0.0, 10000.0, read_only=True),
     ParamSpec("lead_max_s", 0.02, "largest lead of s_ref over s* [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_ramp_s", 0.01, "governor ramp width before lead_max_s [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_arm_s", 0.01, "largest lead of the arm's reference over the arm's progress [m]",
@@ -125,6 +127,7 @@ class CoordinationControllerNode(Node):
             method=p["method"],
             controller=ControllerConfig(
                 gain_ee_per_s=p["gain_ee_per_s"], gain_base_per_s=p["gain_base_per_s"],
+                gain_base_lateral_per_m2=p["gain_base_lateral_per_m2"],
                 lead_max_s=p["lead_max_s"], lead_ramp_s=min(p["lead_ramp_s"], p["lead_max_s"]),
                 lead_arm_s=p["lead_arm_s"], lead_blocked_s=min(p["lead_blocked_s"], p["lead_max_s"]),
                 measurement_timeout_s=p["measurement_timeout_s"], estimate_timeout_s=p["estimate_timeout_s"],
