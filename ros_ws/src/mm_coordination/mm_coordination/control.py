@@ -329,6 +329,7 @@ class Controller:
         self._error = np.empty(6)
         self._abs = np.empty(model.n_u)
         self._arm_bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self._held: tuple[int, ...] = ()
         self.reset()
 
     def reset(self) -> None:
@@ -357,6 +358,11 @@ class Controller:
         no bounds). The perceptive laws resolve their arm task within them."""
         self._arm_bounds = None if low is None or high is None else (np.asarray(low, dtype=float),
                                                                      np.asarray(high, dtype=float))
+
+    @property
+    def held_joints(self) -> tuple[int, ...]:
+        """Arm joints the last step held at the bounds of :meth:`arm_bounds` (their limit)."""
+        return self._held
 
     def arm_guarded(self, guarded: bool) -> None:
         """The singularity guard slowed or halted the arm in the last cycle (see the perceptive laws;
@@ -668,6 +674,7 @@ class PerceptiveController(Controller):
         held = (qdot < low) | (qdot > high)
         if not held.any() or held.all():
             return qdot
+        self._held = tuple(int(i) for i in np.flatnonzero(held))
         fixed = np.clip(qdot, low, high)
         free = ~held
         rest = twist - jacobian[:, held] @ fixed[held]
@@ -733,6 +740,7 @@ class PerceptiveController(Controller):
 
     def step(self, plan: Plan, measurement: Measurement | None, estimate: Estimate | None, t_now: float, dt: float) -> Command:
         cfg = self.config
+        self._held = ()
         if not (math.isfinite(dt) and dt > 0.0):
             return self._zero("invalid_dt")
         if self._stale(measurement, t_now):

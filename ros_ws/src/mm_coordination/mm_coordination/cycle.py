@@ -257,7 +257,9 @@ class ControlCycle:
             cond_next = condition_number(self.model.jacobian_arm_world(base_pose, ahead))
         sing = self.singularity_guard.factor(cond_now, cond_next)
         self.controller.arm_guarded(sing.state != "ok")  # next cycle the base unstretches the arm
-        if not verdict.stopped and sing.scale == 1.0:
+        # A joint at its limit: the law held it at the guard's bound, or the guard clipped it.
+        stopped = tuple(sorted(set(verdict.stopped) | set(self.controller.held_joints)))
+        if not stopped and sing.scale == 1.0:
             return command, (), sing.state, sing.condition
         # Only the arm's motion into the singularity is scaled, and of it only the part that raises
         # the condition number: the rest of the arm keeps holding the EE while the base carries the
@@ -267,9 +269,9 @@ class ControlCycle:
         self.controller.sent(np.concatenate([np.asarray(command.u_wheels, dtype=float), qdot]))
         status = command.status
         joints = self.model.params.arm_joints
-        if verdict.stopped:
-            status = "joint_limit: " + ", ".join(joints[i] for i in verdict.stopped)
+        if stopped:
+            status = "joint_limit: " + ", ".join(joints[i] for i in stopped)
         if sing.state != "ok":
             status = f"singularity {sing.state} (cond {sing.condition:.0f})" + (
-                f"; {status}" if verdict.stopped else "")
-        return command._replace(qdot_arm=qdot, status=status), verdict.stopped, sing.state, sing.condition
+                f"; {status}" if stopped else "")
+        return command._replace(qdot_arm=qdot, status=status), stopped, sing.state, sing.condition
