@@ -177,6 +177,8 @@ RAN: list[int] = []
 
 def test_fuzz_reached_the_control_laws() -> None:
     """The fuzz above is only worth something if many examples ran a law (not just the safe stop)."""
+    if not RAN:  # the order is free (-p randomly): this test may come first, so it runs the fuzz
+        test_fuzz_controller_never_raises_never_non_finite_never_over_limits()
     assert sum(1 for r in RAN if r) >= 20, RAN
 
 
