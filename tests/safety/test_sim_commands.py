@@ -113,7 +113,8 @@ def test_case13_second_arm_command_publisher_refuses_arm_motion(sim: SimProbe) -
     assert sim.until(lambda: sim.arm_speed() > 0.2, 2.0, every=move), "one publisher: the arm must move"
     second = sim.node.create_publisher(JointState, "/arm/joint_velocity_command", 10)
     # refused once the stand-in sees the second publisher (its 10 Hz graph check), then the arm rests
-    assert sim.spin_until(lambda: "2 publishers on /arm/joint_velocity_command"
+    # (no status may have arrived yet when the order is shuffled and this test comes first)
+    assert sim.spin_until(lambda: bool(sim.status) and "2 publishers on /arm/joint_velocity_command"
                           in status_values(sim.status[-1])["command_publishers"], 30.0, every=move, period_s=0.02)
     t_refused = stamp_to_s(sim.status[-1].header.stamp)
     sim.spin_until(lambda: sim.state_stamp() >= t_refused + 0.3, 30.0, every=move, period_s=0.02)
