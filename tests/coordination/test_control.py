@@ -260,15 +260,20 @@ def test_rest_at_the_plan_end_is_exact_and_stays(model: WholeBodyModel, plan: Pl
     assert all(status == "at_rest" for status in statuses[first_rest:])
 
 
+def _stretched_measurement(plan: Plan, i: int) -> tuple[float, Measurement]:
+    """The robot at plan row ``i`` with the elbow opened: the EE farther out than planned."""
+    t = float(plan.rows[i, COL_T])
+    row = plan.rows[i]
+    q = row[SL_Q_ARM].copy()
+    q[3] -= 0.4
+    return t, Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+
+
 def test_guarded_arm_makes_the_base_unstretch_it(model: WholeBodyModel, plan: Plan) -> None:
     """When the singularity guard holds the arm, s* can stall: the base then drives toward the
     EE (here: an arm reaching farther forward than planned) instead of waiting at its planned pose."""
     i = 150
-    t = float(plan.rows[i, COL_T])
-    row = plan.rows[i]
-    q = row[SL_Q_ARM].copy()
-    q[3] -= 0.4  # elbow opened: the EE is farther out than planned
-    m = Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+    t, m = _stretched_measurement(plan, i)
     free = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
     guarded = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
     guarded.arm_guarded(True)
@@ -327,11 +332,7 @@ def test_a_stretching_arm_turns_the_base_toward_centring_it(model: WholeBodyMode
     """Short of the singularity guard, the base already works in part to unstretch the arm: its
     command lies between pure pose tracking and the guarded (fully centring) law."""
     i = 150
-    t = float(plan.rows[i, COL_T])
-    row = plan.rows[i]
-    q = row[SL_Q_ARM].copy()
-    q[3] -= 0.4  # elbow opened: the EE is farther out than planned
-    m = Measurement(t, row[SL_BASE].copy(), np.zeros(2), float(row[COL_D]), q)
+    t, m = _stretched_measurement(plan, i)
     s = float(plan.s[i])
     commands = {}
     for name, config in (("tracking", ControllerConfig(acceleration_limits=False, centre_cond_from=999.0)),

@@ -62,6 +62,7 @@ from mm_coordination.redundancy import (
     sigma_min_exceeds,
     velocity_limits,
 )
+from mm_coordination.safety import condition_number
 
 __all__ = [
     "CONTROL_METHODS",
@@ -646,10 +647,7 @@ class PerceptiveController(Controller):
         0 up to ``centre_cond_from``, 1 at ``centre_cond_full`` (log scale of the arm Jacobian's
         condition number)."""
         cfg = self.config
-        sigma = np.linalg.svd(jac_arm, compute_uv=False)
-        if not sigma[-1] > 0.0:
-            return 1.0
-        cond = float(sigma[0] / sigma[-1])
+        cond = condition_number(jac_arm)  # inf when rank deficient: fully centring
         if not cond > cfg.centre_cond_from:
             return 0.0
         return min(1.0, math.log(cond / cfg.centre_cond_from) / math.log(cfg.centre_cond_full / cfg.centre_cond_from))
