@@ -144,6 +144,12 @@ class ArmActuator:
         self.upper_rad = np.asarray(upper_rad, dtype=float)
         self.velocity_limit_radps = np.asarray(velocity_limit_radps, dtype=float)
         self._alpha = lag_coefficient(self.dt_s, config.time_constant_s)
+        # Hot path (twice per actuator period): the bounds are constant, computed once as the
+        # guard computed them per call, so the results are the same to the bit.
+        margin = config.position_margin_rad
+        self._guard_upper_rad = self.upper_rad - margin
+        self._guard_lower_rad = self.lower_rad + margin
+        self._velocity_floor_radps = -self.velocity_limit_radps
         self.reset()
 
     def reset(self) -> None:
@@ -166,10 +172,9 @@ class ArmActuator:
             The velocities, each clipped so that q + qd * dt stays within the margin-shrunk limits
             (motion away from a limit is always allowed).
         """
-        margin = self.config.position_margin_rad
         q = np.asarray(q_rad, dtype=float)
-        room_up = np.maximum(self.upper_rad - margin - q, 0.0) / self.dt_s
-        room_down = np.minimum(self.lower_rad + margin - q, 0.0) / self.dt_s
+        room_up = np.maximum(self._guard_upper_rad - q, 0.0) / self.dt_s
+        room_down = np.minimum(self._guard_lower_rad - q, 0.0) / self.dt_s
         return np.minimum(np.maximum(qd_radps, room_down), room_up)  # np.clip costs 5x more
 
     def update(self, command_radps: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
@@ -183,9 +188,9 @@ class ArmActuator:
             Joint velocity targets [rad/s] for this period.
         """
         cmd = np.asarray(command_radps, dtype=float)
-        if cmd.shape != self._output.shape or not np.all(np.isfinite(cmd)):
+        if cmd.shape != self._output.shape or not np.isfinite(cmd).all():  # np.all() wraps, 2x slower
             cmd = np.zeros_like(self._output)
-        cmd = np.minimum(np.maximum(cmd, -self.velocity_limit_radps), self.velocity_limit_radps)
+        cmd = np.minimum(np.maximum(cmd, self._velocity_floor_radps), self.velocity_limit_radps)
         self._output = self._output + self._alpha * (cmd - self._output)
         self._output = self.guard(q_rad, self._output)
         return self._output.copy()

@@ -349,16 +349,18 @@ class PyBulletBackend(Backend):
             raise SimBackendError(f"PyBullet step failed at t = {self._t:.3f} s: {error}") from error
 
     def _read_joints(self) -> None:
+        """Joint states after a step. Only the arm positions feed the next period as an array; the
+        rest stay lists until :meth:`state` asks (one array per actuator period instead of four)."""
         states = pb.getJointStates(self.robot_id, self._all_idx, physicsClientId=self.client_id)
         pos = [s[0] for s in states]
         vel = [s[1] for s in states]
         self._wheel_q_list, self._wheel_qd_list = pos[:4], vel[:4]
-        self._wheel_q, self._wheel_qd = np.array(pos[:4]), np.array(vel[:4])
-        self._q_arm, self._qd_arm = np.array(pos[4:]), np.array(vel[4:])
+        self._qd_arm_list = vel[4:]
+        self._q_arm = np.array(pos[4:])
 
     def _side_angles(self) -> np.ndarray:
-        return np.array([0.5 * (self._wheel_q[0] + self._wheel_q[1]),
-                         0.5 * (self._wheel_q[2] + self._wheel_q[3])])
+        w = self._wheel_q_list
+        return np.array([0.5 * (w[0] + w[1]), 0.5 * (w[2] + w[3])])
 
     def _base_state(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
         """base_link (position, quaternion, yaw, linear vel in base, angular vel in base)."""
@@ -386,10 +388,10 @@ class PyBulletBackend(Backend):
             yaw_base_in_world=yaw,
             linear_velocity_base_in_base=lin_b,
             angular_velocity_base_in_base=ang_b,
-            wheel_positions_rad=self._wheel_q.copy(),
-            wheel_velocities_radps=self._wheel_qd.copy(),
+            wheel_positions_rad=np.array(self._wheel_q_list),
+            wheel_velocities_radps=np.array(self._wheel_qd_list),
             q_arm_rad=self._q_arm.copy(),
-            qd_arm_radps=self._qd_arm.copy(),
+            qd_arm_radps=np.array(self._qd_arm_list),
             odometry=self._odom.estimate,
             base_blocked=self.obstacles.present("base"),
             arm_blocked=self.obstacles.present("arm"),
