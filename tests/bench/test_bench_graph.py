@@ -1,4 +1,4 @@
-"""Smoke test of the graph benchmark: a quick run returns every figure, finite (no speed asserted)."""
+"""Smoke test of the graph benchmark: a quick run returns every figure and its floor, finite (no speed asserted)."""
 
 from __future__ import annotations
 
@@ -24,13 +24,34 @@ def test_quick_run_returns_finite_figures() -> None:
     assert figures["graph_latency_ms_p50"] <= figures["graph_latency_ms_p99"]
     assert 0.0 <= figures["graph_missed_cycles_pct"] <= figures["graph_late_cycles_pct"] <= 100.0
     assert figures["graph_controller_exit_code"] == 0
+    # the floor (bare echo peer) ran in the same call, matched its answers, and the ratios are its
+    assert figures["graph_peer"] == "controller"
+    assert figures["graph_floor_commands_matched"] > 0
+    assert figures["graph_floor_unidentified_echoes"] == 0
+    for q in ("p50", "p99"):
+        floor = figures[f"graph_floor_latency_ms_{q}"]
+        assert math.isfinite(floor) and floor > 0.0
+        assert math.isclose(figures[f"graph_latency_ratio_{q}"], figures[f"graph_latency_ms_{q}"] / floor)
 
+
+def test_with_floor_puts_the_floor_beside_each_figure() -> None:
+    figures = {"graph_latency_ms_p50": 1.5, "graph_latency_ms_p99": 4.0, "graph_controller_cpu_pct": 50.0}
+    floor = {"graph_latency_ms_p50": 0.5, "graph_latency_ms_p99": 0.0, "graph_controller_cpu_pct": 20.0,
+             "graph_host_cpu_pct": 60.0}
+    out = bench_graph.with_floor(figures, floor)
+    assert out["graph_latency_ratio_p50"] == 3.0
+    assert math.isnan(out["graph_latency_ratio_p99"])  # no floor, no ratio
+    assert out["graph_floor_peer_cpu_pct"] == 20.0 and out["graph_floor_host_cpu_pct"] == 60.0
+    assert math.isnan(out["graph_floor_missed_cycles_pct"])
+    assert out["graph_latency_ms_p50"] == 1.5
 
 def test_bad_configuration_is_refused() -> None:
     with pytest.raises(bench_graph.BenchGraphError, match="state_rate_hz"):
         bench_graph.BenchGraphConfig(state_rate_hz=0.0)
     with pytest.raises(bench_graph.BenchGraphError, match="executor"):
         bench_graph.BenchGraphConfig(executor="fast")
+    with pytest.raises(bench_graph.BenchGraphError, match="peer"):
+        bench_graph.BenchGraphConfig(peer="nobody")
 
 
 def test_echo_table_separates_configurations() -> None:

@@ -35,6 +35,15 @@ Send side
     process's own garbage collector is disabled during the measurement window (it is the
     instrument, not the system under test); the controller runs unmodified.
 
+The floor (``peer="echo"``)
+    The same sender, receiver and window with :mod:`mm_bringup.bench_echo` in the controller's
+    place: a bare rclpy node that answers each state with one cycle's messages (same types, sizes,
+    order and QoS), computing nothing, and stamps its arm command with the state's stamp (matched
+    directly). ``run`` measures it right before the controller; the ratios
+    ``graph_latency_ratio_p50`` / ``_p99`` (controller / floor) are what the controller adds over
+    what rclpy and DDS cost on this machine in that minute, which absolute figures cannot say on a
+    shared machine.
+
 ``run(quick)`` is what ``scripts/mm bench --json`` calls; ``python -m mm_bringup.bench_graph
 --help`` offers the diagnosis variants (controller with GC disabled, other executor, rate).
 Nothing here asserts on time.
@@ -43,6 +52,7 @@ Nothing here asserts on time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import json
 import math
@@ -59,9 +69,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchGraphConfig", "BenchGraphError", "measure", "run"]
+__all__ = ["BenchGraphConfig", "BenchGraphError", "measure", "run", "with_floor"]
 
 CONTROLLER_MODULE = "mm_coordination.nodes.coordination_controller"
+ECHO_MODULE = "mm_bringup.bench_echo"
+PEERS = ("controller", "echo")
 ARM_COMMAND_TOPIC = "/arm/joint_velocity_command"
 MEASURED_POSE_TOPIC = "/mm/ee_pose_measured"
 
@@ -87,6 +99,8 @@ class BenchGraphConfig:
             (diagnosis only; the node itself is unchanged).
         executor: Executor of the receive side: ``single`` or ``events`` (rclpy experimental).
         ready_timeout_s: Time allowed for the controller to come up with the plan [s].
+        peer: What answers the states: ``controller`` (the system under test) or ``echo`` (the
+            floor, :mod:`mm_bringup.bench_echo`).
     """
 
     duration_s: float = 10.0
@@ -100,6 +114,7 @@ class BenchGraphConfig:
     controller_gc: bool = True
     executor: str = "single"
     ready_timeout_s: float = 30.0
+    peer: str = "controller"
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "state_rate_hz", "odom_rate_hz", "reference_rate_hz", "q_step_rad",
@@ -113,6 +128,8 @@ class BenchGraphConfig:
             raise BenchGraphError(f"bench_graph: n_unique = {self.n_unique} must be >= 10")
         if self.executor not in ("single", "events"):
             raise BenchGraphError(f"bench_graph: executor {self.executor!r} must be 'single' or 'events'")
+        if self.peer not in PEERS:
+            raise BenchGraphError(f"bench_graph: peer {self.peer!r} must be one of {PEERS}")
 
 
 @dataclass
@@ -120,6 +137,7 @@ class _Log:
     """What the threads record (appends only; read after the threads stopped)."""
 
     state_send_ns: list[int] = field(default_factory=list)  # k -> time just before publish()
+    state_stamp_ns: list[int] = field(default_factory=list)  # k -> the state's header stamp
     state_deadline_ns: list[int] = field(default_factory=list)
     arm: dict[int, int] = field(default_factory=dict)  # controller stamp [ns] -> receive time [ns]
     arm_nonzero: dict[int, bool] = field(default_factory=dict)
@@ -182,6 +200,8 @@ def _arm_configurations(model: Any, n: int, step_rad: float) -> tuple[np.ndarray
 
 
 def _controller_command(config: BenchGraphConfig) -> list[str]:
+    if config.peer == "echo":
+        return [sys.executable, "-m", ECHO_MODULE, "--ros-args"]
     ros_args = ["--ros-args", "-p", "trigger:=state", "-p", "use_sim_time:=false",
                 "-p", f"method:={config.method}"]
     if config.controller_gc:
@@ -205,6 +225,54 @@ def _stop_process(proc: subprocess.Popen) -> int | None:
         except subprocess.TimeoutExpired:
             continue
     return proc.poll()
+
+
+def _match_controller(log: _Log, send: np.ndarray, ee_table: np.ndarray, tolerance_m: float,
+                      n: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Each state's arm command by the echo of its configuration (see the module docstring).
+
+    Returns:
+        (k -> receive time [ns] or -1, k -> controller stamp [ns] or -1, unidentified echoes).
+    """
+    answered = np.full(send.size, -1, dtype=np.int64)
+    stamp_of = np.full(send.size, -1, dtype=np.int64)
+    unidentified = 0
+    for stamp, x, y, z in log.poses:
+        distance = np.linalg.norm(ee_table - np.array([x, y, z]), axis=1)
+        r = int(np.argmin(distance))
+        if distance[r] > tolerance_m or stamp not in log.arm:
+            unidentified += 1
+            continue
+        candidates = np.arange(r, send.size, n)
+        candidates = candidates[send[candidates] <= stamp]
+        if candidates.size == 0:
+            unidentified += 1
+            continue
+        k = int(candidates[-1])
+        if answered[k] < 0:
+            answered[k] = log.arm[stamp]
+            stamp_of[k] = stamp
+    return answered, stamp_of, unidentified
+
+
+def _match_echo(log: _Log, n_sent: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Each state's answer from the echo peer, which stamps it with the state's own stamp.
+
+    Returns:
+        (k -> receive time [ns] or -1, k -> the state's stamp [ns] or -1, answers matching no state).
+    """
+    answered = np.full(n_sent, -1, dtype=np.int64)
+    stamp_of = np.full(n_sent, -1, dtype=np.int64)
+    k_of = {stamp: k for k, stamp in enumerate(log.state_stamp_ns[:n_sent])}
+    unidentified = 0
+    for stamp, received in log.arm.items():
+        k = k_of.get(stamp)
+        if k is None:
+            unidentified += 1
+            continue
+        answered[k] = received
+        stamp_of[k] = stamp
+    return answered, stamp_of, unidentified
 
 
 # ------------------------------------------------------------------------------------ measure
@@ -336,11 +404,13 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
                 next_odom += odom_ns
             joints.position = [0.0] * n_wheels + q_table[k % config.n_unique].tolist()
             s_to_stamp(now * 1e-9, joints.header.stamp)
+            stamp = _stamp_ns(joints.header.stamp)
             sent = time.time_ns()
             pub_joints.publish(joints)
             with lock:
                 log.state_deadline_ns.append(deadline)
                 log.state_send_ns.append(sent)
+                log.state_stamp_ns.append(stamp)
             k += 1
 
     cpu: dict[str, float] = {}
@@ -351,13 +421,18 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
         # Ready: the controller sees our topics, and reports the whole plan in its status.
         while True:
             if proc.poll() is not None:
-                raise BenchGraphError(f"coordination_controller exited with code {proc.returncode}; "
+                raise BenchGraphError(f"{config.peer} exited with code {proc.returncode}; "
                                       f"log {log_path}:\n{_tail(log_path)}")
-            if (node.count_publishers(ARM_COMMAND_TOPIC) >= 1 and node.count_subscribers("/joint_states") >= 1
+            if config.peer == "echo":  # a recorder may subscribe too: look for the echo's own subscription
+                echo_listens = any(info.node_name == "bench_echo"
+                                   for info in node.get_subscriptions_info_by_topic("/joint_states"))
+                if node.count_publishers(ARM_COMMAND_TOPIC) >= 1 and echo_listens:
+                    break
+            elif (node.count_publishers(ARM_COMMAND_TOPIC) >= 1 and node.count_subscribers("/joint_states") >= 1
                     and log.status.get("plan_samples") == str(plan_rows)):
                 break
             if time.monotonic() > deadline:
-                raise BenchGraphError(f"coordination_controller not ready after {config.ready_timeout_s:.0f} s "
+                raise BenchGraphError(f"{config.peer} not ready after {config.ready_timeout_s:.0f} s "
                                       f"(status {log.status}); log {log_path}:\n{_tail(log_path)}")
             time.sleep(0.1)
         sender_thread.start()
@@ -399,25 +474,10 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
     # ---------------------------------------------------------------------------- analysis
     send = np.asarray(log.state_send_ns, dtype=np.int64)
     jitter = send[k_start:k_stop] - np.asarray(log.state_deadline_ns[k_start:k_stop], dtype=np.int64)
-    n = config.n_unique
-    answered = np.full(send.size, -1, dtype=np.int64)  # k -> receive time of its arm command
-    stamp_of = np.full(send.size, -1, dtype=np.int64)  # k -> controller stamp
-    unidentified = 0
-    for stamp, x, y, z in log.poses:
-        distance = np.linalg.norm(ee_table - np.array([x, y, z]), axis=1)
-        r = int(np.argmin(distance))
-        if distance[r] > tolerance_m or stamp not in log.arm:
-            unidentified += 1
-            continue
-        candidates = np.arange(r, send.size, n)
-        candidates = candidates[send[candidates] <= stamp]
-        if candidates.size == 0:
-            unidentified += 1
-            continue
-        k = int(candidates[-1])
-        if answered[k] < 0:
-            answered[k] = log.arm[stamp]
-            stamp_of[k] = stamp
+    if config.peer == "echo":
+        answered, stamp_of, unidentified = _match_echo(log, send.size)
+    else:
+        answered, stamp_of, unidentified = _match_controller(log, send, ee_table, tolerance_m, config.n_unique)
     window = np.arange(k_start, k_stop)
     got = window[answered[window] >= 0]
     latency = answered[got] - send[got]
@@ -457,6 +517,7 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
         "graph_controller_exit_code": exit_code,
         "graph_controller_gc": config.controller_gc,
         "graph_executor": config.executor,
+        "graph_peer": config.peer,
     }
 
 
@@ -467,11 +528,39 @@ def _tail(path: Path, lines: int = 15) -> str:
         return ""
 
 
-def run(quick: bool = False) -> dict[str, Any]:
-    """The ``graph`` section of ``scripts/mm bench``.
+FLOOR_KEYS = ("graph_latency_ms_p50", "graph_latency_ms_p99", "graph_latency_ms_max", "graph_missed_cycles_pct",
+              "graph_late_cycles_pct", "graph_commands_matched", "graph_unidentified_echoes",
+              "graph_controller_cpu_pct", "graph_host_cpu_pct")
+
+
+def with_floor(figures: dict[str, Any], floor: dict[str, Any]) -> dict[str, Any]:
+    """The controller's figures with the echo floor's beside them and their ratios.
 
     Args:
-        quick: A 3 s window (1 s warm-up) instead of 10 s (2 s warm-up).
+        figures: :func:`measure` with ``peer="controller"``.
+        floor: :func:`measure` with ``peer="echo"``, run in the same minute.
+
+    Returns:
+        ``figures`` plus ``graph_floor_*`` (the floor's latency [ms], missed/late [%], matched,
+        its peer's and the host's CPU [%]) and ``graph_latency_ratio_p50`` / ``_p99`` (controller
+        latency / floor latency [-]).
+    """
+    out = dict(figures)
+    for key in FLOOR_KEYS:
+        name = key.replace("graph_", "graph_floor_", 1).replace("_controller_", "_peer_")
+        out[name] = floor.get(key, math.nan)
+    for q in ("p50", "p99"):
+        base = floor.get(f"graph_latency_ms_{q}", math.nan)
+        value = figures.get(f"graph_latency_ms_{q}", math.nan)
+        out[f"graph_latency_ratio_{q}"] = value / base if base > 0.0 else math.nan
+    return out
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """The ``graph`` section of ``scripts/mm bench``: the floor (echo peer), then the controller.
+
+    Args:
+        quick: A 3 s window (1 s warm-up) instead of 10 s (2 s warm-up), for each of the two.
 
     Returns:
         ``graph_latency_ms_p50`` / ``_p99`` / ``_max`` [ms] (state published → arm command
@@ -479,10 +568,12 @@ def run(quick: bool = False) -> dict[str, Any]:
         ``graph_missed_cycles_pct`` [%] (no answer at all), ``graph_late_cycles_pct`` [%] (no
         answer within one period), send jitter [ms], counts, ``graph_controller_cpu_pct`` and
         ``graph_bench_cpu_pct`` [% of one core], ``graph_host_cpu_pct`` (whole machine, % of all
-        cores, other users included) and the 1-minute load average [-].
+        cores, other users included), the 1-minute load average [-], and the floor's figures and
+        the ratios (:func:`with_floor`).
     """
     config = BenchGraphConfig(duration_s=3.0, warmup_s=1.0) if quick else BenchGraphConfig()
-    return measure(config)
+    floor = measure(dataclasses.replace(config, peer="echo"))
+    return with_floor(measure(config), floor)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -495,10 +586,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--executor", choices=("single", "events"), default="single",
                         help="receive-side executor of the benchmark")
     parser.add_argument("--method", default="perceptive", help="controller method")
+    parser.add_argument("--peer", choices=PEERS, default="controller",
+                        help="what answers the states: the controller, or the bare echo (the floor)")
     args = parser.parse_args(argv)
     config = BenchGraphConfig(duration_s=args.duration, state_rate_hz=args.rate,
                               controller_gc=not args.no_controller_gc, executor=args.executor,
-                              method=args.method)
+                              method=args.method, peer=args.peer)
     for _ in range(args.repeat):
         print(json.dumps(measure(config)), flush=True)
     return 0
