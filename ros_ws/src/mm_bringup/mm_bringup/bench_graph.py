@@ -156,7 +156,7 @@ def ros_env() -> dict[str, str]:
     return env
 
 
-def _ensure_loopback_env() -> None:
+def ensure_loopback_env() -> None:
     """Make this process's own DDS stay on loopback, in a domain of its own if none is set."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
@@ -284,7 +284,7 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
     """
     import psutil
 
-    _ensure_loopback_env()
+    ensure_loopback_env()
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
