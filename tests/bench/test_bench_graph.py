@@ -65,3 +65,19 @@ def test_echo_table_separates_configurations() -> None:
     assert q.shape == (50, 7) and ee.shape == (50, 3)
     spacing = np.linalg.norm(np.diff(ee, axis=0), axis=1)
     assert spacing.min() > 1e-6  # m; the benchmark matches within spacing / 100
+
+
+def test_pooled_rounds_pool_latencies_and_counts() -> None:
+    import numpy as np
+
+    def round_(latencies_ms: list[float], sent: int, missed: int, cpu: float) -> tuple[dict, np.ndarray]:
+        figures = {"graph_states_sent": sent, "graph_missed_cycles": missed, "graph_late_cycles": missed,
+                   "graph_commands_matched": sent - missed, "graph_unidentified_echoes": 0,
+                   "graph_controller_cpu_pct": cpu, "graph_bench_cpu_pct": cpu, "graph_host_cpu_pct": cpu}
+        return figures, np.array(latencies_ms) * 1e6
+
+    out = bench_graph.pooled([round_([1.0, 2.0], 3, 1, 40.0), round_([3.0, 4.0, 5.0], 3, 0, 60.0)])
+    assert out["graph_rounds"] == 2
+    assert out["graph_latency_ms_p50"] == 3.0 and out["graph_latency_ms_max"] == 5.0
+    assert out["graph_states_sent"] == 6 and math.isclose(out["graph_missed_cycles_pct"], 100.0 / 6)
+    assert out["graph_controller_cpu_pct"] == 50.0

@@ -39,7 +39,7 @@ The floor (``peer="echo"``)
     The same sender, receiver and window with :mod:`mm_bringup.bench_echo` in the controller's
     place: a bare rclpy node that answers each state with one cycle's messages (same types, sizes,
     order and QoS), computing nothing, and stamps its arm command with the state's stamp (matched
-    directly). ``run`` measures it right before the controller; the ratios
+    directly). ``run`` alternates rounds of the floor and the controller and pools each; the ratios
     ``graph_latency_ratio_p50`` / ``_p99`` (controller / floor) are what the controller adds over
     what rclpy and DDS cost on this machine in that minute, which absolute figures cannot say on a
     shared machine.
@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BenchGraphConfig", "BenchGraphError", "measure", "run", "with_floor"]
+__all__ = ["BenchGraphConfig", "BenchGraphError", "measure", "measure_with_samples", "pooled", "run", "with_floor"]
 
 CONTROLLER_MODULE = "mm_coordination.nodes.coordination_controller"
 ECHO_MODULE = "mm_bringup.bench_echo"
@@ -277,7 +277,16 @@ def _match_echo(log: _Log, n_sent: int) -> tuple[np.ndarray, np.ndarray, int]:
 
 # ------------------------------------------------------------------------------------ measure
 def measure(config: BenchGraphConfig) -> dict[str, Any]:
-    """Run the controller subprocess and the benchmark graph; returns the figures.
+    """Run the controller (or echo) subprocess and the benchmark graph; returns the figures.
+
+    Raises:
+        BenchGraphError: the controller died or did not come up with the plan in time.
+    """
+    return measure_with_samples(config)[0]
+
+
+def measure_with_samples(config: BenchGraphConfig) -> tuple[dict[str, Any], np.ndarray]:
+    """:func:`measure`, and the window's latencies [ns] (one per answered state), for pooling rounds.
 
     Raises:
         BenchGraphError: the controller died or did not come up with the plan in time.
@@ -489,7 +498,7 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
     late = missed + int(np.count_nonzero(latency > period_ns))
     window_stamps = set(int(s) for s in stamp_of[got])
     nonzero = sum(1 for s in window_stamps if log.arm_nonzero.get(s, False))
-    return {
+    figures = {
         "graph_latency_ms_p50": _percentile_ms(latency, 50),
         "graph_latency_ms_p99": _percentile_ms(latency, 99),
         "graph_latency_ms_max": float(latency.max() * 1e-6) if latency.size else math.nan,
@@ -500,6 +509,8 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
         "graph_missed_cycles_pct": 100.0 * missed / sent_count if sent_count else math.nan,
         "graph_late_cycles_pct": 100.0 * late / sent_count if sent_count else math.nan,
         "graph_states_sent": sent_count,
+        "graph_missed_cycles": missed,
+        "graph_late_cycles": late,
         "graph_commands_matched": int(got.size),
         "graph_nonzero_commands_pct": 100.0 * nonzero / len(window_stamps) if window_stamps else math.nan,
         "graph_unidentified_echoes": unidentified,
@@ -519,6 +530,7 @@ def measure(config: BenchGraphConfig) -> dict[str, Any]:
         "graph_executor": config.executor,
         "graph_peer": config.peer,
     }
+    return figures, latency
 
 
 def _tail(path: Path, lines: int = 15) -> str:
@@ -556,24 +568,60 @@ def with_floor(figures: dict[str, Any], floor: dict[str, Any]) -> dict[str, Any]
     return out
 
 
-def run(quick: bool = False) -> dict[str, Any]:
-    """The ``graph`` section of ``scripts/mm bench``: the floor (echo peer), then the controller.
+def pooled(rounds: list[tuple[dict[str, Any], np.ndarray]]) -> dict[str, Any]:
+    """One set of figures from several rounds of one peer: latencies and counts pooled, CPU averaged.
 
     Args:
-        quick: A 3 s window (1 s warm-up) instead of 10 s (2 s warm-up), for each of the two.
+        rounds: (figures, latencies [ns]) of each round (:func:`measure_with_samples`).
+
+    Returns:
+        The last round's figures with ``graph_latency_ms_*``, ``graph_missed_cycles_pct``,
+        ``graph_late_cycles_pct`` and the counts over all rounds, the CPU figures their mean, and
+        ``graph_rounds``.
+    """
+    out = dict(rounds[-1][0])
+    latency = np.concatenate([samples for _, samples in rounds])
+    for q in (50, 99):
+        out[f"graph_latency_ms_p{q}"] = _percentile_ms(latency, q)
+    out["graph_latency_ms_max"] = float(latency.max() * 1e-6) if latency.size else math.nan
+    for key in ("graph_states_sent", "graph_missed_cycles", "graph_late_cycles", "graph_commands_matched",
+                "graph_unidentified_echoes"):
+        out[key] = sum(int(figures[key]) for figures, _ in rounds)
+    sent = out["graph_states_sent"]
+    out["graph_missed_cycles_pct"] = 100.0 * out["graph_missed_cycles"] / sent if sent else math.nan
+    out["graph_late_cycles_pct"] = 100.0 * out["graph_late_cycles"] / sent if sent else math.nan
+    for key in ("graph_controller_cpu_pct", "graph_bench_cpu_pct", "graph_host_cpu_pct"):
+        out[key] = float(np.mean([figures[key] for figures, _ in rounds]))
+    out["graph_rounds"] = len(rounds)
+    return out
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """The ``graph`` section of ``scripts/mm bench``: the floor (echo peer) and the controller, alternating.
+
+    The two alternate in rounds (floor, controller, floor, ...) so that a change of the machine's
+    load during the run hits both; each one's rounds are pooled (:func:`pooled`).
+
+    Args:
+        quick: One round of each with a 3 s window (1 s warm-up), instead of three with 4 s
+            (2 s warm-up).
 
     Returns:
         ``graph_latency_ms_p50`` / ``_p99`` / ``_max`` [ms] (state published → arm command
-        received), the split ``graph_state_to_cycle_ms_*`` / ``graph_cycle_to_received_ms_*`` [ms],
-        ``graph_missed_cycles_pct`` [%] (no answer at all), ``graph_late_cycles_pct`` [%] (no
-        answer within one period), send jitter [ms], counts, ``graph_controller_cpu_pct`` and
-        ``graph_bench_cpu_pct`` [% of one core], ``graph_host_cpu_pct`` (whole machine, % of all
-        cores, other users included), the 1-minute load average [-], and the floor's figures and
-        the ratios (:func:`with_floor`).
+        received), the split ``graph_state_to_cycle_ms_*`` / ``graph_cycle_to_received_ms_*`` [ms]
+        (last round), ``graph_missed_cycles_pct`` [%] (no answer at all), ``graph_late_cycles_pct``
+        [%] (no answer within one period), send jitter [ms], counts, ``graph_controller_cpu_pct``
+        and ``graph_bench_cpu_pct`` [% of one core], ``graph_host_cpu_pct`` (whole machine, % of
+        all cores, other users included), the 1-minute load average [-], and the floor's figures
+        and the ratios (:func:`with_floor`).
     """
-    config = BenchGraphConfig(duration_s=3.0, warmup_s=1.0) if quick else BenchGraphConfig()
-    floor = measure(dataclasses.replace(config, peer="echo"))
-    return with_floor(measure(config), floor)
+    config = BenchGraphConfig(duration_s=3.0, warmup_s=1.0) if quick else BenchGraphConfig(duration_s=4.0)
+    n_rounds = 1 if quick else 3
+    floor_rounds, controller_rounds = [], []
+    for _ in range(n_rounds):
+        floor_rounds.append(measure_with_samples(dataclasses.replace(config, peer="echo")))
+        controller_rounds.append(measure_with_samples(config))
+    return with_floor(pooled(controller_rounds), pooled(floor_rounds))
 
 
 def main(argv: list[str] | None = None) -> int:
