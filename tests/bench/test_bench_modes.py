@@ -42,3 +42,14 @@ def test_both_modes_in_one_run(capsys: pytest.CaptureFixture[str]) -> None:
     assert loaded["load_seconds"] > 0.0
     for mode in out.values():
         assert math.isfinite(mode["sim_overhead_ratio"])
+
+
+def test_text_table_shows_value_floor_and_ratio_per_mode(capsys: pytest.CaptureFixture[str]) -> None:
+    idle = {"sim_real_time_factor": 14.0, "sim_floor_real_time_factor": 19.6, "sim_overhead_ratio": 1.4, "mode": "idle"}
+    loaded = {"sim_real_time_factor": 10.0, "sim_floor_real_time_factor": 15.0, "sim_overhead_ratio": 1.5,
+              "mode": "loaded", "load_recorder_cpu_pct": 12.0}
+    bench._print_table({"idle": idle, "loaded": loaded})
+    out = capsys.readouterr().out
+    line = next(row for row in out.splitlines() if row.startswith("stand-in real-time factor"))
+    assert "14 / 19.6 / 1.4" in line and "10 / 15 / 1.5" in line and "target >= 20" in line
+    assert "load_recorder_cpu_pct" in out
