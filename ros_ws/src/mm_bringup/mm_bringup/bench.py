@@ -59,6 +59,7 @@ SUMMARY: tuple[tuple[str, str, str, str], ...] = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``mm bench`` options."""
     parser.add_argument("--json", action="store_true", help="print only the JSON object")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
     parser.add_argument(
@@ -97,6 +98,7 @@ def collect(sections: list[str], quick: bool, loaded: bool = False) -> dict[str,
 
 
 def _run_sections(sections: list[str], quick: bool) -> dict[str, Any]:
+    """The sections in order, each module imported only when it runs (a missing one breaks only itself)."""
     figures: dict[str, Any] = {}
     for name in sections:
         started = time.perf_counter()
@@ -113,12 +115,14 @@ def summary_rows(figures: dict[str, Any]) -> list[tuple[str, Any, Any, Any]]:
 
 
 def _fmt(value: Any) -> str:
+    """Three significant figures (whole numbers from 100 up): a table cell, not the record (--json is)."""
     if isinstance(value, float):
         return "nan" if math.isnan(value) else f"{value:.3g}" if abs(value) < 100 else f"{value:.0f}"
     return "" if value is None else str(value)
 
 
 def _print_table(results: dict[str, dict[str, Any]]) -> None:
+    """The summary (value / floor / ratio per mode), then every figure per mode."""
     modes = list(results)
     print(f"{'figure':34s} " + " ".join(f"{m + ': value / floor / ratio':>34s}" for m in modes))
     for label, key, floor, ratio in SUMMARY:
@@ -139,6 +143,7 @@ def _print_table(results: dict[str, dict[str, Any]]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``mm bench``: the modes asked for, printed as a table or one JSON object."""
     modes = ["idle", "loaded"] if args.load == "both" else [args.load]
     results = {mode: collect(list(args.only), args.quick, loaded=mode == "loaded") for mode in modes}
     if args.json:

@@ -55,8 +55,11 @@ class BenchLoad:
     """
 
     def __init__(self, settle_s: float = 2.0) -> None:
-        """Args:
-            settle_s: Wait after the processes are visible, before the benchmarks start [s].
+        """Prepare the load; nothing starts before ``with``.
+
+        Args:
+            settle_s: Wait after the processes are visible, before the benchmarks start [s]
+                (the stand-in's first steps and the recorder's subscriptions are not steady).
         """
         from mm_bringup.bench_graph import ensure_loopback_env
 
