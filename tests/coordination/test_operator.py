@@ -57,3 +57,42 @@ def test_a_restarted_teleop_says_inactive_then_active() -> None:
 def test_bad_timeout(timeout: float) -> None:
     with pytest.raises(ValueError):
         OperatorWatch(timeout)
+
+
+def test_a_stall_of_the_watcher_is_no_silence_of_the_teleop() -> None:
+    # The caller stepped every 20 ms, then stalled 0.6 s (flags meanwhile queued for it): the step
+    # after the stall counts only awake_gap_s of it, and the queued flags then arrive fresh.
+    watch = OperatorWatch(0.25)
+    flags = {round(0.02 * k, 6): True for k in range(0, 51)}  # flags until 1.0 s
+    assert _events(watch, flags, 1.0) == []
+    assert watch.step(1.6) is None  # woke up 0.6 s later: 0.125 s counted, the flag still fresh
+    assert watch.age_s(1.6) == pytest.approx(0.125)
+    watch.on_flag(True, 1.6)  # the queued flags
+    assert watch.step(1.62) is None and watch.stops == 0
+
+
+def test_silence_while_the_watcher_steps_regularly_is_a_stop_within_the_timeout() -> None:
+    # a cut network link: the teleop's flags stop while motion_plan keeps stepping at 50 Hz
+    watch = OperatorWatch(0.25)
+    flags = {round(0.02 * k, 6): True for k in range(0, 51)}  # last flag at 1.0 s
+    assert _events(watch, flags, 2.0) == [(1.26, "stop")]  # the first step with the flag 0.25 s old
+    # a later stall does not bring it back, and the teleop's return is a start
+    assert watch.step(3.0) is None and not watch.active(3.0)
+    watch.on_flag(True, 3.01)
+    assert watch.step(3.02) == "start"
+
+
+def test_a_stall_longer_than_the_timeout_still_stops_once_the_silence_is_heard() -> None:
+    # the teleop died during the caller's stall: the stop comes timeout_s of awake steps later
+    watch = OperatorWatch(0.25)
+    watch.on_flag(True, 0.0)
+    assert watch.step(0.0) is None
+    assert watch.step(5.0) is None  # the stall: 0.125 s counted
+    times = [round(5.0 + 0.02 * k, 6) for k in range(1, 20)]
+    events = [(t, e) for t in times if (e := watch.step(t))]
+    assert events == [(5.14, "stop")]
+
+
+def test_bad_awake_gap() -> None:
+    with pytest.raises(ValueError, match="awake_gap_s"):
+        OperatorWatch(0.25, awake_gap_s=0.0)

@@ -60,7 +60,7 @@ PLAN_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "rate_hz": (50.0, 1.0, 1000.0),  # Hz
     "chunk_period_s": (0.1, 0.01, 5.0),  # s (graph only)
     "twist_timeout_s": (0.3, 0.01, 10.0),  # s
-    "operator_timeout_s": (1.0, 0.05, 10.0),  # s
+    "operator_timeout_s": (0.25, 0.05, 10.0),  # s
     "characteristic_length_m": (0.3, 0.01, 5.0),  # m
     "max_lead_s": (0.3, 0.01, 100.0),  # m of s
     "gain_per_s": (5.0, 0.1, 100.0),  # 1/s

@@ -46,7 +46,7 @@ class PlanningConfig:
 
     plan: PlanConfig = field(default_factory=PlanConfig)
     twist_timeout_s: float = 0.3
-    operator_timeout_s: float = 1.0
+    operator_timeout_s: float = 0.25
     limit_backlog: bool = True
 
     def __post_init__(self) -> None:

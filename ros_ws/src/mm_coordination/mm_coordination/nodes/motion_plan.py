@@ -42,7 +42,7 @@ PARAMS = [
     ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
     ParamSpec("chunk_period_s", 0.1, "publish new plan rows this often [s]", 0.01, 5.0),
     ParamSpec("twist_timeout_s", 0.3, "an older desired twist counts as zero [s]", 0.01, 10.0),
-    ParamSpec("operator_timeout_s", 1.0, "no /mm/teleop/active for this long is an operator stop (the "
+    ParamSpec("operator_timeout_s", 0.25, "no /mm/teleop/active for this long is an operator stop (the "
               "teleop gone; the teleop itself reports a released deadman or a stale Joy at once) [s]",
               0.05, 10.0),
     ParamSpec("characteristic_length_m", 0.3, "L: rotation weight in the path length s [m]", 0.01, 5.0,
