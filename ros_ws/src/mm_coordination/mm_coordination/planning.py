@@ -10,7 +10,8 @@ in-process runner do the same thing:
 - the backlog (plan end minus the robot's s*) is bounded by ``PlanConfig.max_lead_s`` when
   ``limit_backlog`` (the perceptive methods wait; the time-indexed baseline does not);
 - an operator stop (:mod:`mm_coordination.operator`) ends the plan at the robot: the next tick
-  begins a new plan there, so the backlog is never driven, not even later.
+  begins a new plan there, so the backlog is never driven, not even later; the twist held at the
+  stop is dropped, so the new plan does not move until the operator commands again.
 
 Times are seconds on the caller's clock (sim time under the stand-in).
 """
@@ -173,6 +174,11 @@ class PlanningCycle:
                    if event == "stop" else "operator back")
             line = self.end_plan()
             ended = f"{why}: {line}" if line else why
+            if event == "stop":
+                # The last twist is the operator's before the stop: the new plan must not move
+                # on it for what is left of twist_timeout_s (a silent teleop, e.g. a cut network
+                # link, ends the plan before its last twist is stale).
+                self._t_twist = None
         began = False
         if self.generator is None:
             # A plan is named by its start time: a new plan must never take an old one's name, or an
