@@ -186,3 +186,18 @@ def test_launch_file_compiles_and_builds_one_node_per_enabled_entry(tmp_path: Pa
     assert [n.kwargs["name"] for n in nodes] == ["talker", "other"]
     assert "on_exit" in nodes[0].kwargs and "on_exit" not in nodes[1].kwargs
     assert "required" not in nodes[0].kwargs
+
+
+def test_host_options_split_the_graph_between_two_machines() -> None:
+    from mm_bringup.launcher import apply_options
+
+    sim = load_graph_config(SHARE / "config" / "graph_sim.yaml")
+    operator = apply_options(sim, None, "none", "operator", ("spaceball_teleop",))
+    robot = apply_options(sim, None, "none", "robot", ("spaceball_teleop",))
+    assert [n.name for n in operator.enabled_nodes] == ["spaceball_teleop"]
+    assert "spaceball_teleop" not in {n.name for n in robot.enabled_nodes}
+    assert {n.name for n in robot.enabled_nodes} | {"spaceball_teleop", "joy_player"} == {n.name for n in sim.nodes}
+    joy_only = apply_options(sim, None, "none", "robot", ())  # the station runs only the spaceball driver
+    assert "spaceball_teleop" in {n.name for n in joy_only.enabled_nodes}
+    with pytest.raises(GraphConfigError, match="no node"):
+        apply_options(sim, None, "none", "operator", ("no_such_node",))

@@ -5,14 +5,20 @@ stop). A Joy published from the test's own spin loop stops whenever the test pro
 these 2 cores such stalls reached 0.7 s (a full garbage collection while the probe held a module's
 worth of messages, or the machine's load), and each one was an operator stop the test had not
 asked for (a new plan, s* from 0). This process publishes at a steady wall-clock rate whatever
-the test process does; the test only sets what the operator holds.
+the test process does; the test only sets what the operator holds. ``RemoteJoy`` is the same operator as a process of
+its own started with a command prefix (``ip netns exec ...``: on another host, for the two-host
+test), told what is held through its stdin; each Joy is stamped with its send time (wall).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import subprocess
+import sys
+import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 JOY_TOPIC = "/spacenav/joy"
@@ -38,7 +44,10 @@ def _publish_joy(state: Any, stats: Any, stop: Any, period_s: float) -> None:
                 values = list(state[:])
             if values[0] != 0.0:
                 buttons = [int(b) for b in values[1:1 + N_BUTTONS]]
-                pub.publish(Joy(axes=[float(a) for a in values[1 + N_BUTTONS:]], buttons=buttons))
+                msg = Joy(axes=[float(a) for a in values[1 + N_BUTTONS:]], buttons=buttons)
+                sent_ns = time.time_ns()  # the send time (wall), for tests; the teleop never reads stamps
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sent_ns, 1_000_000_000)
+                pub.publish(msg)
                 now = time.monotonic()
                 with stats.get_lock():
                     stats[0] += 1
@@ -56,6 +65,21 @@ def _publish_joy(state: Any, stats: Any, stop: Any, period_s: float) -> None:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _held(axes: Sequence[float] | None, buttons: Sequence[int] | None, current: list[int]
+          ) -> tuple[list[float] | None, list[int]]:
+    """What ``set(axes, buttons)`` holds: (axes or None, buttons; ``current`` when None).
+
+    Raises:
+        ValueError: not N_AXES axes or N_BUTTONS buttons.
+    """
+    if buttons is not None and len(buttons) != N_BUTTONS:
+        raise ValueError(f"need {N_BUTTONS} buttons, got {len(buttons)}")
+    if axes is not None and len(axes) != N_AXES:
+        raise ValueError(f"need {N_AXES} axes, got {len(axes)}")
+    held = current if buttons is None else [int(b) for b in buttons]
+    return (None if axes is None else [float(a) for a in axes]), held
 
 
 class SteadyJoy:
@@ -78,13 +102,7 @@ class SteadyJoy:
 
     def set(self, axes: Sequence[float] | None, buttons: Sequence[int] | None = None) -> None:
         """Hold ``axes`` (Joy units; NaN/inf are sent as they are) with ``buttons``, or nothing."""
-        if buttons is not None:
-            if len(buttons) != N_BUTTONS:
-                raise ValueError(f"need {N_BUTTONS} buttons, got {len(buttons)}")
-            self.buttons = [int(b) for b in buttons]
-        if axes is not None and len(axes) != N_AXES:
-            raise ValueError(f"need {N_AXES} axes, got {len(axes)}")
-        self.axes = None if axes is None else [float(a) for a in axes]
+        self.axes, self.buttons = _held(axes, buttons, self.buttons)
         with self._state.get_lock():
             self._state[1:1 + N_BUTTONS] = [float(b) for b in self.buttons]
             if self.axes is not None:
@@ -112,3 +130,73 @@ class SteadyJoy:
             self._proc.kill()
             self._proc.join(5.0)
 
+
+
+def _serve_stdin(rate_hz: float) -> None:
+    """``python -m tests.safety.steady_joy``: publish what stdin says is held until it closes.
+
+    Each line is ``off`` (silence) or ``on B0 B1 A0 .. A5`` (buttons, then axes in Joy units).
+    """
+    state = multiprocessing.Array("d", _STATE_LEN)
+    stats = multiprocessing.Array("d", 2)
+    stop = threading.Event()
+
+    def read() -> None:
+        for line in sys.stdin:
+            words = line.split()
+            if not words:
+                continue
+            with state.get_lock():
+                if words[0] == "on" and len(words) == _STATE_LEN:
+                    state[1:] = [float(w) for w in words[1:]]
+                    state[0] = 1.0
+                else:
+                    state[0] = 0.0
+        stop.set()
+
+    threading.Thread(target=read, name="steady_joy_stdin", daemon=True).start()
+    _publish_joy(state, stats, stop, 1.0 / rate_hz)
+
+
+class RemoteJoy:
+    """SteadyJoy's operator as a process started with ``prefix`` (e.g. ``ip netns exec NS env ...``,
+    another host as far as DDS can tell), told what is held through its stdin; the same ``set``."""
+
+    def __init__(self, prefix: Sequence[str], rate_hz: float = 50.0, log: Any = None) -> None:
+        command = [*prefix, sys.executable, "-m", "tests.safety.steady_joy", "--rate", str(rate_hz)]
+        self._proc = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT,
+                                      text=True, cwd=Path(__file__).resolve().parents[2])
+        self.axes: list[float] | None = None
+        self.buttons: list[int] = [0] * N_BUTTONS
+
+    def set(self, axes: Sequence[float] | None, buttons: Sequence[int] | None = None) -> None:
+        """Hold ``axes`` with ``buttons``, or nothing (as :meth:`SteadyJoy.set`)."""
+        self.axes, self.buttons = _held(axes, buttons, self.buttons)
+        words = "off" if self.axes is None else " ".join(["on", *map(str, self.buttons), *map(repr, self.axes)])
+        assert self._proc.stdin is not None
+        self._proc.stdin.write(words + "\n")
+        self._proc.stdin.flush()
+
+    def alive(self) -> bool:
+        return self._proc.poll() is None
+
+    def close(self) -> None:
+        """Close its stdin (it stops publishing and exits); SIGKILL after 5 s."""
+        try:
+            if self._proc.stdin is not None:
+                self._proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self._proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait(5.0)
+
+
+if __name__ == "__main__":
+    import argparse
+
+    _parser = argparse.ArgumentParser(description=_serve_stdin.__doc__.splitlines()[0])
+    _parser.add_argument("--rate", type=float, default=50.0, help="publication rate [Hz]")
+    _serve_stdin(_parser.parse_args().rate)

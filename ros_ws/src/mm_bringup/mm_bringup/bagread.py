@@ -58,6 +58,7 @@ from mm_bringup.runlog import BlockedInterval, RunLog, join_plans
 __all__ = [
     "ARM_COMMAND_TOPIC",
     "BagReadError",
+    "read_messages",
     "CLOCK_TOPIC",
     "CONTROLLER_STATUS_TOPIC",
     "CMD_VEL_TOPIC",
@@ -151,6 +152,17 @@ def _load_messages(bag: Path, topics: tuple[str, ...], namespace: str = ""
     for messages in out.values():
         messages.sort(key=lambda m: m.receive_ns)
     return dict(out), present
+
+
+def read_messages(bag: Path | str, topics: tuple[str, ...]) -> dict[str, list[tuple[int, Any]]]:
+    """``(receive time [ns], message)`` of each of ``topics`` in receive order (an empty list for
+    a topic the bag lacks).
+
+    Raises:
+        BagReadError: not a readable bag.
+    """
+    messages, _ = _load_messages(Path(bag), topics)
+    return {topic: [(m.receive_ns, m.msg) for m in messages.get(topic, [])] for topic in topics}
 
 
 def _require(messages: dict[str, list[_Message]], topic: str, bag: Path, why: str) -> list[_Message]:

@@ -329,26 +329,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--joy", choices=("player", "none"), default="player",
                         help="'player': the graph's Joy player drives it (default); 'none': no Joy player, "
                              "so your spaceball (spacenav_node on spacenav/joy) drives it")
+    parser.add_argument("--host", choices=("all", "robot", "operator"), default="all",
+                        help="two machines (README, 'Operator station and robot on two machines'): 'operator' "
+                             "starts only the --operator-nodes, 'robot' every other node; default 'all'")
+    parser.add_argument("--operator-nodes", default="spaceball_teleop", metavar="NAMES",
+                        help="comma-separated nodes of the operator station for --host (default "
+                             "spaceball_teleop; '' when the station runs only the spaceball driver)")
 
 
-def apply_options(config: GraphConfig, namespace: str | None, joy: str) -> GraphConfig:
-    """The graph as ``mm graph`` starts it: in ``namespace`` and with or without the Joy player.
+def apply_options(config: GraphConfig, namespace: str | None, joy: str, host: str = "all",
+                  operator_nodes: tuple[str, ...] = ()) -> GraphConfig:
+    """The graph as ``mm graph`` starts it: in ``namespace``, with or without the Joy player, and
+    on one ``host`` of two (``operator``: only ``operator_nodes``; ``robot``: every other node).
 
     Raises:
-        GraphConfigError: a bad namespace.
+        GraphConfigError: a bad namespace, or an operator node the graph does not have.
     """
     if namespace is not None:
         config = config.with_namespace(namespace)
     if joy == "none" and any(n.name == JOY_PLAYER for n in config.nodes):
         config = config.with_enabled(JOY_PLAYER, False)
+    if host != "all":
+        from mm_bringup.two_hosts import split_graph
+
+        try:
+            operator, robot = split_graph(config, operator_nodes)
+        except KeyError as error:
+            raise GraphConfigError(f"--operator-nodes: the graph has no node {error}") from error
+        config = operator if host == "operator" else robot
     return config
 
 
 def run(args: argparse.Namespace) -> int:
     """``mm graph``: start, wait until up, supervise until Ctrl-C/SIGTERM; 0 clean, 1 failure, 2 bad config."""
     try:
+        operator_nodes = tuple(n for n in getattr(args, "operator_nodes", "").split(",") if n)
         config = apply_options(load_graph_config(args.config or default_config_path()),
-                               getattr(args, "namespace", None), getattr(args, "joy", "player"))
+                               getattr(args, "namespace", None), getattr(args, "joy", "player"),
+                               getattr(args, "host", "all"), operator_nodes)
     except GraphConfigError as error:
         print(f"mm graph: {error}", file=sys.stderr)
         return 2
