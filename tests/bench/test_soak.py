@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import pytest
 from pathlib import Path
 
 from mm_bringup import soak
@@ -67,3 +69,25 @@ def test_short_soak_writes_its_summary(tmp_path: Path) -> None:
     assert not summary["node_deaths"]
     for row in summary["processes"].values():
         assert row["rss_max_mb"] >= row["rss_start_mb"] > 0.0
+
+
+def test_faults_make_the_killed_nodes_respawn() -> None:
+    config = soak.soak_graph_config(load_graph_config(default_config_path()), 60.0, 0, None, faults=True)
+    for name in ("pybullet_sim", "spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller"):
+        spec = config.node(name)
+        assert spec.respawn and not spec.required, name
+
+
+def test_time_to_a_safe_stop_counts_from_the_fault_to_lasting_zeros() -> None:
+    from mm_bringup.soak_faults import safe_stop_after
+
+    ms = 1_000_000
+    # commands every 10 ms: non-zero until 150 ms after the fault at 1000 ms, then zeros
+    commands = [(t * ms, t >= 1150) for t in range(900, 2000, 10)]
+    assert safe_stop_after(commands, 1000 * ms, 300 * ms, 10_000 * ms) == pytest.approx(0.14)
+    # a silence counts as stopped (a dead controller: the stand-in's watchdogs stop the robot)
+    silent = [(t * ms, False) for t in range(900, 1050, 10)] + [(1600 * ms, False)]
+    assert safe_stop_after(silent, 1000 * ms, 300 * ms, 10_000 * ms) == pytest.approx(0.04)
+    # never zero for long enough: no stop
+    moving = [(t * ms, t % 200 == 0) for t in range(900, 20_000, 10)]
+    assert safe_stop_after(moving, 1000 * ms, 300 * ms, 5_000 * ms) == float("inf")

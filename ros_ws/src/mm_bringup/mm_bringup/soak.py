@@ -1,7 +1,7 @@
 """``scripts/mm soak``: a long run of the full simulated graph with the recorder (script, not a test).
 
     scripts/mm soak [--minutes 10] [--out DIR] [--config FILE] [--seed 0] [--sample-period 5]
-                    [--state-rate 200]
+                    [--state-rate 200] [--faults]
 
 What it does, in order:
 
@@ -27,6 +27,12 @@ from there on ``lost`` = messages the counter holds and the bag does not (multis
 ``extra`` = the reverse. The recorder's own ``received`` / ``written`` counts (from its summary
 line) are reported beside them. The aggregate rate is the bag's messages stamped (recorder receive
 time) while the graph ran, divided by that time.
+
+With ``--faults`` (a benchmark, not a CI test) the coordination nodes and the stand-in respawn
+when they die, and drawn faults hit the graph every 3-8 s (mm_bringup.soak_faults: node kills,
+stand-in restarts, bad Joy bursts, base and arm blocks); the summary adds, from the bag, each
+fault kind's count and time to a safe stop, the non-finite commands, the runaways and the
+supervisor's invariant violations.
 
 Output: a JSON summary on stdout and in ``OUT/soak.json`` (duration, aggregate rate, per-topic
 counts, lost messages, RSS start/end/max and slope per process, CPU). Exit code 0 when no message
@@ -279,10 +285,16 @@ class ProcessSampler:
 
 
 # ------------------------------------------------------------------------------------ graph
-def soak_graph_config(config: GraphConfig, duration_s: float, seed: int, state_rate_hz: float | None) -> GraphConfig:
-    """``config`` with joy_player on a long seeded_human profile (and the stand-in's state rate)."""
+def soak_graph_config(config: GraphConfig, duration_s: float, seed: int, state_rate_hz: float | None,
+                      faults: bool = False) -> GraphConfig:
+    """``config`` with joy_player on a long seeded_human profile (and the stand-in's state rate);
+    with ``faults`` the nodes that faults kill respawn 1 s after they die instead of ending the run."""
+    from mm_bringup.soak_faults import KILLABLE
+
     nodes = []
     for spec in config.nodes:
+        if faults and spec.name in (*KILLABLE, "pybullet_sim"):
+            spec = dataclasses.replace(spec, required=False, respawn=True, respawn_delay_s=1.0)
         params = dict(spec.parameters)
         if spec.name == "joy_player":
             params.update(profile="seeded_human",
@@ -311,7 +323,7 @@ def _ros_env() -> None:
 
 
 def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_period_s: float = 5.0,
-         state_rate_hz: float | None = None, verbose: bool = True) -> dict[str, Any]:
+         state_rate_hz: float | None = None, verbose: bool = True, faults: bool = False) -> dict[str, Any]:
     """Run the soak; returns the summary (also written to ``out/soak.json``).
 
     Args:
@@ -322,6 +334,7 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
         sample_period_s: Process sampling period [s].
         state_rate_hz: Override of the stand-in's ``state_rate_hz`` [Hz] (None: the YAML's).
         verbose: Print progress on stderr.
+        faults: Inject drawn faults (mm_bringup.soak_faults) and report them.
 
     Raises:
         SoakError: bad configuration or existing output.
@@ -338,7 +351,7 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
     except GraphConfigError as error:
         raise SoakError(str(error)) from error
     duration_s = minutes * 60.0
-    config = soak_graph_config(base_config, duration_s, seed, state_rate_hz)
+    config = soak_graph_config(base_config, duration_s, seed, state_rate_hz, faults)
     _ros_env()
     out.mkdir(parents=True)
     bag = out / "bag"
@@ -347,6 +360,11 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
     counter.start()
     recorder = Graph(recorder_graph(bag, stop_timeout_s=30.0), log_dir=logs)
     graph = Graph(config, log_dir=logs)
+    injector = None
+    if faults:
+        from mm_bringup.soak_faults import FaultInjector
+
+        injector = FaultInjector(graph, seed=seed)
     sampler = ProcessSampler()
     sampler.track("mm_soak", os.getpid())
     died: list[str] = []
@@ -362,7 +380,9 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
             sampler.track(name, entry.pid)
         t_start = time.time_ns()
         t0 = time.monotonic()
-        say(f"graph up; running {minutes:g} min; recording into {bag}")
+        say(f"graph up; running {minutes:g} min; recording into {bag}" + (" with faults" if injector else ""))
+        if injector is not None:
+            injector.start()
         next_sample = t0
         next_report = t0 + 60.0
         while (now := time.monotonic()) - t0 < duration_s:
@@ -372,6 +392,8 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
             if now >= next_report:
                 say(f"{(now - t0) / 60.0:.1f} min, {counter.total()} messages counted")
                 next_report += 60.0
+            if injector is not None and (label := injector.step()):
+                say(f"fault: {label}")
             try:
                 graph.poll()
                 recorder.poll()
@@ -384,6 +406,8 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
         t_stop = time.time_ns()
         loads.append(os.getloadavg())
     finally:
+        if injector is not None:
+            injector.stop()
         say("stopping the graph, then the recorder")
         graph_codes = graph.stop()
         time.sleep(1.0)  # s: the recorder and the counter take what is in flight
@@ -423,6 +447,12 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
         "state_rate_hz": state_rate_hz,
         "bag": str(bag),
     }
+    if injector is not None:
+        from mm_bringup.soak_faults import fault_figures
+
+        summary["fault_events"] = len(injector.events)
+        summary["fault_log"] = injector.events
+        summary.update(fault_figures(bag, injector.events))
     (out / "soak.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 
@@ -439,6 +469,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--state-rate", type=float, default=DEFAULT_STATE_RATE_HZ,
                         help="the stand-in's /joint_states, /odom rate [Hz] (default "
                              f"{DEFAULT_STATE_RATE_HZ:g}; 0: the graph YAML's)")
+    parser.add_argument("--faults", action="store_true",
+                        help="drawn faults every 3-8 s (node kills, stand-in restarts, bad Joy, blocks) and their figures")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -452,7 +484,8 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path(f"soak-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
         summary = soak(out, args.minutes, args.config or default_config_path(), seed=args.seed,
-                       sample_period_s=args.sample_period, state_rate_hz=args.state_rate or None)
+                       sample_period_s=args.sample_period, state_rate_hz=args.state_rate or None,
+                       faults=getattr(args, "faults", False))
     except SoakError as error:
         print(f"mm soak: {error}", file=sys.stderr)
         return 2
@@ -460,7 +493,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"mm soak: {error}", file=sys.stderr)
         return 1
     print(json.dumps(summary, indent=2))
-    ok = summary["lost_messages"] == 0 and not summary["node_deaths"] and not summary["recorder_write_failures"]
+    ok = (summary["lost_messages"] == 0 and not summary["node_deaths"] and not summary["recorder_write_failures"]
+          and not summary.get("runaways") and not summary.get("non_finite_commands"))
     return 0 if ok else 1
 
 
