@@ -126,9 +126,11 @@ def run_split(split: str, hosts: TwoHosts, probe: RobotProbe, joy: RemoteJoy, gr
         probe.spin_sim(rng.uniform(0.4, 1.5))  # the drawn moment, mid-motion (after a stutter of
         # plans at the reconnect the motion may be just starting again: wait for it)
         moving = probe.spin_until(lambda: probe.moving_since(probe.clock - 0.05), 30.0, every=graph.poll)
-        t_cut = probe.drain()
+        t_asked = probe.drain()
         plan_before = probe.plan_now()
-        hosts.cut()
+        hosts.cut()  # `ip link set ... down`: the link goes down at the end of the call, after the
+        # command has started (up to 0.4 s of sim time on a loaded machine)
+        t_cut = probe.drain()
         wall_cut = time.time_ns()  # the link is down by now
         cut_s = rng.uniform(0.8, 3.5)  # s of sim time; beyond the 3 s lease the participants part
         probe.spin_sim(cut_s / 2)
@@ -140,7 +142,8 @@ def run_split(split: str, hosts: TwoHosts, probe: RobotProbe, joy: RemoteJoy, gr
         hosts.restore()
         t_free, last_cut = probe.clock, t_cut
         again = probe.spin_until(moving_again, 60.0, every=graph.poll, period_s=0.2)
-        rows.append({"split": split, "t_cut": t_cut, "t_up": t_up, "wall_cut_ns": wall_cut, "wall_up_ns": wall_up,
+        rows.append({"split": split, "t_cut": t_cut, "t_up": t_up, "ip_call_s": t_cut - t_asked,
+                     "wall_cut_ns": wall_cut, "wall_up_ns": wall_up,
                      "plan_before": plan_before,
                      "moving_at_cut": moving, "moving_again": again})
         say(f"{split} cut {k}: sim {t_cut:.2f} s for {cut_s:.2f} s; moving at the cut {moving}, again after {again}")
@@ -158,7 +161,9 @@ def _stamp(msg: Any) -> float:
 def analyse(bag: Path, cuts: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Each cut's figures from the robot's bag, on sim time.
 
-    The cut's sim times are the probe's, taken with its queue drained. Stamped messages (arm
+    The cut's sim times are the probe's, taken with its queue drained: the cut when ``ip link set
+    ... down`` has returned (the link goes down at the end of that call; how long the call took is
+    ``ip_call_s``), the restore just before ``ip link set ... up`` is called. Stamped messages (arm
     commands, ground truth, joints) count by their header stamp (sim time); an unstamped one
     (/cmd_vel, s*, plan chunks) by the stamp of the arm command the recorder took in just before
     it (the controller sends its arm command and /cmd_vel in the same cycle), so that a recorder
@@ -219,6 +224,7 @@ def analyse(bag: Path, cuts: list[dict[str, Any]]) -> list[dict[str, Any]]:
             start_error = math.hypot(x - near[1], y - near[2])
         out.append({
             "split": cut["split"], "t_cut": round(t_cut, 3), "cut_s": round(t_up - t_cut, 3),
+            "ip_call_s": round(cut["ip_call_s"], 3),
             "moving_at_cut": cut["moving_at_cut"], "moving_again": cut["moving_again"],
             "commands_in_cut": sum(1 for t, _ in commands if t_cut <= t < t_up),
             "zero_after_s": round(max(nonzero) - t_cut, 3) if nonzero else 0.0,

@@ -97,6 +97,7 @@ class TwoHosts:
         self._own_dir = workdir is None
         self.cuts = 0
         self.up = False
+        self._batch: subprocess.Popen | None = None
 
     # -- life cycle ---------------------------------------------------------------------------
     def open(self) -> TwoHosts:
@@ -124,6 +125,14 @@ class TwoHosts:
 
     def close(self) -> None:
         """Delete both namespaces (their veth ends go with them); never raises."""
+        if self._batch is not None:
+            if self._batch.stdin is not None:
+                self._batch.stdin.close()
+            try:
+                self._batch.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._batch.kill()
+            self._batch = None
         for side in SIDES:
             _ip("netns", "delete", self.netns[side])
         if self._dir is not None and self._own_dir:
@@ -144,15 +153,31 @@ class TwoHosts:
 
     # -- the link -----------------------------------------------------------------------------
     def cut(self) -> None:
-        """Take the link down (the robot's end: both ends lose carrier)."""
-        self._run("-n", self.netns[ROBOT], "link", "set", self.device[ROBOT], "down")
+        """Take the link down (the robot's end: both ends lose carrier); returns once it is down."""
+        self._link("down")
         self.up = False
         self.cuts += 1
 
     def restore(self) -> None:
-        """Bring the link up again."""
-        self._run("-n", self.netns[ROBOT], "link", "set", self.device[ROBOT], "up")
+        """Bring the link up again; returns once it is up."""
+        self._link("up")
         self.up = True
+
+    def _link(self, state: str) -> None:
+        """``ip link set DEV STATE`` through one ``ip -batch`` process kept running, so that the link
+        changes within a scheduling delay of the call, not after a process start (0.1-0.7 s on a
+        loaded machine); the ``link show`` after it says when it has been done."""
+        device = self.device[ROBOT]
+        if self._batch is None or self._batch.poll() is not None:
+            self._batch = subprocess.Popen(
+                ["stdbuf", "-oL", "ip", "-n", self.netns[ROBOT], "-o", "-force", "-batch", "-"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+        assert self._batch.stdin is not None and self._batch.stdout is not None
+        self._batch.stdin.write(f"link set dev {device} {state}\nlink show dev {device}\n")
+        self._batch.stdin.flush()
+        line = self._batch.stdout.readline()
+        if f"{device}" not in line or ("UP" in line.split(">")[0]) != (state == "up"):
+            raise TwoHostsError(f"ip link set dev {device} {state}: {line.strip() or 'no answer'}")
 
     # -- processes inside -----------------------------------------------------------------------
     def env(self, side: str) -> dict[str, str]:
