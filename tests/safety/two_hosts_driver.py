@@ -126,12 +126,11 @@ def run_split(split: str, hosts: TwoHosts, probe: RobotProbe, joy: RemoteJoy, gr
         probe.spin_sim(rng.uniform(0.4, 1.5))  # the drawn moment, mid-motion (after a stutter of
         # plans at the reconnect the motion may be just starting again: wait for it)
         moving = probe.spin_until(lambda: probe.moving_since(probe.clock - 0.05), 30.0, every=graph.poll)
-        t_asked = probe.drain()
-        plan_before = probe.plan_now()
-        hosts.cut()  # `ip link set ... down`: the link goes down at the end of the call, after the
-        # command has started (up to 0.4 s of sim time on a loaded machine)
         t_cut = probe.drain()
-        wall_cut = time.time_ns()  # the link is down by now
+        plan_before = probe.plan_now()
+        wall_asked = time.time_ns()
+        hosts.cut()  # one `ip -batch` process kept running: the link is down within ms of the call
+        wall_cut = time.time_ns()
         cut_s = rng.uniform(0.8, 3.5)  # s of sim time; beyond the 3 s lease the participants part
         probe.spin_sim(cut_s / 2)
         direction = -direction  # the operator moves on meanwhile (the link is down: nothing reaches the robot)
@@ -142,7 +141,7 @@ def run_split(split: str, hosts: TwoHosts, probe: RobotProbe, joy: RemoteJoy, gr
         hosts.restore()
         t_free, last_cut = probe.clock, t_cut
         again = probe.spin_until(moving_again, 60.0, every=graph.poll, period_s=0.2)
-        rows.append({"split": split, "t_cut": t_cut, "t_up": t_up, "ip_call_s": t_cut - t_asked,
+        rows.append({"split": split, "t_cut": t_cut, "t_up": t_up, "ip_call_s": (wall_cut - wall_asked) * 1e-9,
                      "wall_cut_ns": wall_cut, "wall_up_ns": wall_up,
                      "plan_before": plan_before,
                      "moving_at_cut": moving, "moving_again": again})
@@ -161,9 +160,9 @@ def _stamp(msg: Any) -> float:
 def analyse(bag: Path, cuts: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Each cut's figures from the robot's bag, on sim time.
 
-    The cut's sim times are the probe's, taken with its queue drained: the cut when ``ip link set
-    ... down`` has returned (the link goes down at the end of that call; how long the call took is
-    ``ip_call_s``), the restore just before ``ip link set ... up`` is called. Stamped messages (arm
+    The cut's sim times are the probe's, taken with its queue drained just before the link is
+    changed (TwoHosts changes it within milliseconds: ``ip_call_s`` [wall s] says how long the
+    call took). Stamped messages (arm
     commands, ground truth, joints) count by their header stamp (sim time); an unstamped one
     (/cmd_vel, s*, plan chunks) by the stamp of the arm command the recorder took in just before
     it (the controller sends its arm command and /cmd_vel in the same cycle), so that a recorder
@@ -236,7 +235,8 @@ def analyse(bag: Path, cuts: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                                     and r < cut["wall_up_ns"]),
             "s_before": round(at_cut[-1], 4) if at_cut else math.nan,
             "old_plan_advance_after_cut_m": round(max(on_old) - at_cut[-1], 4) if on_old and at_cut else 0.0,
-            "motion_on_old_plan_after_up": sum(1 for t in after_up if plan_at(t) <= t_cut),
+            # the plan held at the cut, by its name: its backlog must never be driven
+            "motion_on_old_plan_after_up": sum(1 for t in after_up if plan_at(t) == cut["plan_before"]),
             "new_plan_after_up": bool(new_plans),
             "new_plan_start_error_m": start_error,
             "moving_again_after_s": round(after_up[0] - t_up, 3) if after_up else math.inf,
