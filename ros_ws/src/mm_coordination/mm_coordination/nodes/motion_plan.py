@@ -40,6 +40,9 @@ from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.safety import warn_discovery
 from mm_coordination.plan import PlanConfig, PlanWindow
 
+#: How far behind the robot's s* the window re-sent for late joiners begins [m of s].
+JOINER_BEHIND_S = 0.1
+
 PARAMS = [
     ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
     ParamSpec("chunk_period_s", 0.1, "publish new plan rows this often [s]", 0.01, 5.0),
@@ -77,7 +80,10 @@ class MotionPlanNode(Node):
             operator_timeout_s=self.p["operator_timeout_s"],
             limit_backlog=self.p["limit_backlog"],
         ))
-        self.window = PlanWindow()
+        # It appends only, so its window is what a node joining under way needs: from a little
+        # behind the robot's s* (the controller's last s*, which a restarted estimator resumes
+        # from, is at most a status period old), kept small since every window goes into the bag.
+        self.window = PlanWindow(behind_s=JOINER_BEHIND_S, behind_rows=1000)
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)

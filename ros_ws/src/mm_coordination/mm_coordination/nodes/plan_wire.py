@@ -46,8 +46,9 @@ PLAN_FIELDS: tuple[str, ...] = (
 )
 assert len(PLAN_FIELDS) == ROW_SIZE
 
-#: The publisher sends the plan's window instead of the new rows every this many chunks.
-WINDOW_EVERY_CHUNKS = 100
+#: The publisher sends the plan's window instead of the new rows every this many chunks (30 s at
+#: 10 Hz: each window re-sends rows the bag already has, so not too often).
+WINDOW_EVERY_CHUNKS = 300
 #: Chunks kept for late joiners (transient-local): a window and every chunk since, always.
 PLAN_HISTORY_DEPTH = 2 * WINDOW_EVERY_CHUNKS
 PLAN_QOS = QoSProfile(
