@@ -225,10 +225,12 @@ def run(args: argparse.Namespace) -> int:
         checkpoints[0] = int((t + 1e-6) // 1800.0)
         # a checkpoint every half hour of sim time: a run stopped early still says what it saw
         figures = probe.summary()
+        holders = ("cycles_plan", "subscriber_plan", "publisher_history")
         line = {"sim_h": round(t / 3600.0, 2), "wall_s": round(time.perf_counter() - started), "rss_mb": round(_rss_mb(), 1),
-                **{k: figures[k]["last_min_mb"] for k in ("cycles_plan", "subscriber_plan", "publisher_history")},
-                "cycle_us_last_min": figures["cycle_us_median"]["last_min"],
-                "floor_us_last_min": figures["cycle_us_median"]["floor_last_min"]}
+                **{f"{k}_mb_first_last": (figures[k]["first_min_mb"], figures[k]["last_min_mb"]) for k in holders},
+                "cycle_us_first_last": (figures["cycle_us_median"]["first_min"], figures["cycle_us_median"]["last_min"]),
+                "floor_us_first_last": (figures["cycle_us_median"]["floor_first_min"],
+                                        figures["cycle_us_median"]["floor_last_min"])}
         print(f"[bench-memory] {json.dumps(line)}", file=sys.stderr, flush=True)
 
     run_loop(scenario, args.method, backend, model, probe, progress=progress, events=scenario.event_schedule(),
