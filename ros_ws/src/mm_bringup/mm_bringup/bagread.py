@@ -404,26 +404,14 @@ def _desired_pose(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.
     return out
 
 
-def _chunk_name(layout: Any) -> float:
-    """The plan name a chunk carries (``dim[2]`` = ``plan_t0=<name>[;window]``), NaN for none."""
-    if len(layout.dim) < 3 or not layout.dim[2].label.startswith("plan_t0="):
-        return math.nan
-    try:
-        return float(layout.dim[2].label[len("plan_t0="):].partition(";")[0])
-    except ValueError:
-        return math.nan
+def _plans(messages: list[_Message], bag: Path) -> list[list[dict[str, float]]]:
+    """The plans on the topic, in order, each as its rows by index.
 
-
-def _plans(messages: list[_Message], bag: Path) -> list[tuple[float, list[dict[str, float]]]]:
-    """The plans on the topic, in order, each as its name and its rows by index.
-
-    A chunk of another plan name than the plan held begins a new plan; for chunks without a name
-    (older bags), a chunk at index 0 whose first row differs from the plan held does (an operator
-    stop, a restart of motion_plan or of the stand-in), as in the nodes' PlanReceiver. Re-sent
-    chunks of the same plan (the publisher's windows) replace its rows. A bag whose recording
-    began after a plan did holds that plan from the rows it received, under the plan's own name.
+    A chunk at index 0 whose first row differs from the plan held begins a new plan (an operator
+    stop, a restart of motion_plan or of the stand-in), as in the nodes' PlanReceiver; re-sent
+    chunks of the same plan replace its rows.
     """
-    plans: list[tuple[float, dict[int, dict[str, float]]]] = []
+    plans: list[dict[int, dict[str, float]]] = []
     skipped = 0
     for m in messages:
         layout = m.msg.layout
@@ -438,19 +426,14 @@ def _plans(messages: list[_Message], bag: Path) -> list[tuple[float, list[dict[s
             continue
         table = data[: n_rows * n_cols].reshape(n_rows, n_cols)
         first = int(layout.data_offset)
-        name = _chunk_name(layout)
-        if math.isnan(name) and first == 0 and n_rows:
-            name = float(dict(zip(labels, table[0])).get("t", math.nan))
-        held = plans[-1] if plans else None
-        if held is None or (not math.isnan(name) and name != held[0]) or (
-                first == 0 and n_rows and 0 in held[1] and list(held[1][0].values()) != table[0].tolist()):
-            plans.append((name, {}))
+        if not plans or (first == 0 and n_rows and 0 in plans[-1]
+                         and list(plans[-1][0].values()) != table[0].tolist()):
+            plans.append({})
         for r in range(n_rows):
-            plans[-1][1][first + r] = dict(zip(labels, table[r]))
+            plans[-1][first + r] = dict(zip(labels, table[r]))
     if skipped:
         print(f"mm analyze: {bag}: skipped {skipped} malformed {PLAN_TOPIC} chunk(s)", file=sys.stderr)
-    return [(name if not math.isnan(name) else _plan_name([rows[min(rows)]]), [rows[i] for i in sorted(rows)])
-            for name, rows in plans if rows]
+    return [[rows[i] for i in sorted(rows)] for rows in plans if rows]
 
 
 def _plan_name(rows: list[dict[str, float]]) -> float:
@@ -475,11 +458,11 @@ def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
               "their path joined, each cut where the robot left it", file=sys.stderr)
     needed = ("s", "t", *_PLAN_POSE_FIELDS)
     tables = []
-    for plan_name, ordered in plans:
+    for ordered in plans:
         missing = sorted({name for row in ordered for name in needed if name not in row})
         if missing:
             raise BagReadError(f"{bag}: topic {PLAN_TOPIC} lacks the field(s) {missing}")
-        tables.append((plan_name, np.array([[row[name] for name in needed] for row in ordered])))
+        tables.append((_plan_name(ordered), np.array([[row[name] for name in needed] for row in ordered])))
     table, offsets = join_plans(tables, reached)
     if table.shape[0] < 2:
         raise BagReadError(f"{bag}: topic {PLAN_TOPIC} holds fewer than 2 plan rows")

@@ -21,11 +21,9 @@ pybullet_sim                ``PyBulletBackend``: 1 kHz physics, 200 Hz actuators
 ==========================  ============================================================  ==========
 
 Differences from the graph, on purpose: messages have no transport latency (within one instant the
-order is state → Joy → teleop → plan → estimate → control → command), the nodes share one copy of
-the plan (the graph ships it in 10 Hz chunks), and the command watchdogs of the stand-in never
-fire because every command is fresh. That copy keeps the window all three cycles can still read
-(``PlanWindow`` behind the smallest s any of them reads, as each node keeps its own); the run's
-record copies each plan's EE path as it grows, as the bag does. The nodes measure the base as ``base_measurement`` says
+order is state → Joy → teleop → plan → estimate → control → command), every node holds the whole
+plan at once (the graph ships it in 10 Hz chunks), and the command watchdogs of the stand-in never
+fire because every command is fresh. The nodes measure the base as ``base_measurement`` says
 (the simulated graph reads ``/ground_truth/odom``, standing for a localization); the log's
 measured EE pose is the FK of the *true* base pose and the measured arm joints (what
 ``mm analyze`` computes from a bag).
@@ -37,9 +35,8 @@ multiple of it runs at the first actuator instant at or after its due time.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -51,14 +48,14 @@ from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import Estimate, EstimatorConfig, TravelledDistance
-from mm_coordination.plan import COL_S, COL_T, SL_P_EE_W, SL_QUAT_EE_W, Plan, PlanWindow, plan_id
+from mm_coordination.plan import SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
 from mm_coordination.planning import PlanningCycle
 from mm_coordination.supervisor import FAULTS
 from mm_coordination.teleop import TeleopFilter
 from mm_sim_bridge.backend import Backend, SimState
 from mm_sim_bridge.events import Event
 
-__all__ = ["BASE_MEASUREMENTS", "ESTIMATOR_RATE_HZ", "Observer", "ProgressCallback", "run_inprocess", "run_loop"]
+__all__ = ["BASE_MEASUREMENTS", "ESTIMATOR_RATE_HZ", "ProgressCallback", "run_inprocess"]
 
 #: What the nodes measure the base by: wheel odometry (the graph) or the true pose (diagnostic).
 BASE_MEASUREMENTS = ("odometry", "ground_truth")
@@ -72,21 +69,6 @@ _NO_PLAN = Plan(2)  # before motion_plan's first tick: an empty plan, as a contr
 
 #: ``progress(t_sim [s], duration [s])``, called about once per simulated second.
 ProgressCallback = Callable[[float, float], None]
-
-
-class Observer(Protocol):
-    """What the loop tells whoever watches the run (the run's record, a benchmark's probe)."""
-
-    def plan_began(self, plan: Plan) -> None:
-        """A plan began (it grows in place from now on)."""
-
-    def plan_ticked(self, plan: Plan, t: float) -> None:
-        """motion_plan ticked on ``plan`` at sim time ``t`` [s] (it may have grown by a row)."""
-
-    def sample(self, t: float, state: SimState, base_true: np.ndarray, model: WholeBodyModel,
-               out: CycleOutput | None, estimate: Estimate | None, plan_name: float,
-               cycle_wall_s: float) -> None:
-        """One state instant; ``cycle_wall_s``: the wall time of the nodes' cycles in it [s]."""
 
 
 class _Periodic:
@@ -224,28 +206,14 @@ class _Recorder:
         self.s_values: dict[str, list[float]] = {k: [] for k in ("ss", "sb", "sa", "sr")}
         self.faults: list[float] = []
         self.s_plan: list[float] = []  # plan name of each sample's s values
-        # each plan's EE path (s, t, p, quat), copied as it grows: the plan keeps only its window
-        self.plans: list[tuple[float, Plan, list[np.ndarray]]] = []
+        self.plans: list[tuple[float, Plan]] = []
         self.reached: dict[float, float] = {}
-        self._copied = 0  # plan index up to which the current plan's path is copied
 
     def plan_began(self, plan: Plan) -> None:
-        self.plans.append((plan_id(plan), plan, []))
-        self._copied = 0
-
-    def plan_ticked(self, plan: Plan, t: float) -> None:
-        del t
-        if not self.plans or self.plans[-1][1] is not plan or plan.end_index == self._copied:
-            return
-        rows = plan.to_rows(self._copied)
-        self.plans[-1][2].append(np.concatenate([rows[:, COL_S : COL_S + 1], rows[:, COL_T : COL_T + 1],
-                                                 rows[:, SL_P_EE_W], rows[:, SL_QUAT_EE_W]], axis=1))
-        self._copied = plan.end_index
+        self.plans.append((plan_id(plan), plan))
 
     def sample(self, t: float, state: SimState, base_true: np.ndarray, model: WholeBodyModel,
-               out: CycleOutput | None, estimate: Estimate | None, plan_name: float,
-               cycle_wall_s: float = 0.0) -> None:
-        del cycle_wall_s
+               out: CycleOutput | None, estimate: Estimate | None, plan_name: float) -> None:
         rec = self.rec
         q = np.asarray(state.q_arm_rad, dtype=float)
         pose_true = model.ee_pose_in_world(base_true, q)
@@ -280,7 +248,9 @@ class _Recorder:
         self.s_plan.append(plan_name)
 
     def log(self, scenario: Scenario, method: str) -> RunLog:
-        tables = [(name, np.concatenate(parts)) for name, _, parts in self.plans if parts]
+        tables = [(name, np.concatenate([plan.s[:, None], plan.t[:, None], plan.rows[:, SL_P_EE_W],
+                                         plan.rows[:, SL_QUAT_EE_W]], axis=1))
+                  for name, plan in self.plans if len(plan) >= 1]
         table, offsets = join_plans(tables, self.reached)
         if table.shape[0] < 2:
             raise ScenarioError(f"{scenario.where}: the run produced no reference path (no operator motion?)")
@@ -314,29 +284,6 @@ class _Recorder:
 
 def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyModel,
          progress: ProgressCallback | None, events: Any, base_measurement: str) -> RunLog:
-    recorder = _Recorder()
-    run_loop(scenario, method, backend, model, recorder, progress=progress, events=events,
-             base_measurement=base_measurement)
-    return recorder.log(scenario, method)
-
-
-def run_loop(scenario: Scenario, method: str, backend: Backend, model: WholeBodyModel, observer: Observer, *,
-             progress: ProgressCallback | None = None, events: Any = None, base_measurement: str = "ground_truth",
-             window: PlanWindow | None = None) -> None:
-    """The graph's cycles on ``backend`` for ``scenario.duration_s`` of sim time, told to ``observer``.
-
-    Args:
-        scenario: The case; its initial state is set on ``backend``.
-        method: The control method.
-        backend: The stand-in (the caller owns it; events fire from its own schedule or ``events``).
-        model: The nodes' kinematic model.
-        observer: Told of each plan and each state instant.
-        progress: Called about once per simulated second.
-        events: A schedule to fire on a backend without one (None: the backend fires its own).
-        base_measurement: What the nodes measure the base by (``BASE_MEASUREMENTS``).
-        window: What of the plan the nodes keep (None: the default ``PlanWindow``).
-    """
-    window = window if window is not None else PlanWindow()
     backend.reset(scenario.initial_base_pose, list(scenario.initial_arm_q))
     dt_act = backend.config.actuator_dt_s
     n_steps = int(math.floor(scenario.duration_s / dt_act + 1e-9))
@@ -358,6 +305,7 @@ def run_loop(scenario: Scenario, method: str, backend: Backend, model: WholeBody
     odom = _OdometryState(base_measurement)
     estimate: Estimate | None = None
     estimate_plan = math.nan
+    recorder = _Recorder()
     yaw_true: float | None = None
     next_report = 1.0  # s
 
@@ -382,14 +330,11 @@ def run_loop(scenario: Scenario, method: str, backend: Backend, model: WholeBody
             planning.on_twist(out_teleop.twist, out_teleop.frame_id, t)
             planning.on_operator(out_teleop.reason == "", t)
         # motion_plan
-        wall_start = time.perf_counter()
         if plan_timer.due(t):
             tick = planning.tick(t, measurement.base_pose if measurement else None,
                                  measurement.q_arm if measurement else None)
-            if planning.plan is not None:
-                if tick.began:
-                    observer.plan_began(planning.plan)
-                observer.plan_ticked(planning.plan, t)
+            if tick.began and planning.plan is not None:
+                recorder.plan_began(planning.plan)
         plan = planning.plan
         # perceptive_reference
         if estimator_timer.due(t) and plan is not None and measurement is not None:
@@ -405,19 +350,18 @@ def run_loop(scenario: Scenario, method: str, backend: Backend, model: WholeBody
                 backend.set_arm_velocities(out.command.qdot_arm)
                 if out.fault and plan is not None:  # the controller's state message, as motion_plan takes it
                     planning.on_fault(plan_id(plan))
-        if plan is not None:  # each node keeps what its cycle can still read; here they share a copy
-            window.apply(plan, min(planning.read_from(), estimation.read_from(plan), control.read_from(plan)))
-        wall = time.perf_counter() - wall_start
         # record (at the state instants)
         if published:
             assert state is not None
             base_true = _true_base_pose(state, yaw_true)
             yaw_true = float(base_true[2])
             same = estimate is not None and plan is not None and abs(estimate_plan - plan_id(plan)) <= 1e-9
-            observer.sample(t, state, base_true, model, out, estimate if same else None,
-                            plan_id(plan) if plan is not None else math.nan, wall)
+            recorder.sample(t, state, base_true, model, out, estimate if same else None,
+                            plan_id(plan) if plan is not None else math.nan)
         if progress is not None and t + _EPS_S >= next_report:
             progress(t, scenario.duration_s)
             next_report += 1.0
         if k < n_steps:
             backend.step(n_steps=1)
+
+    return recorder.log(scenario, method)

@@ -2,7 +2,7 @@
 
 Publishes ``robot_description`` (std_msgs/String, the URDF, reliable + transient local, as
 robot_state_publisher does) and, at ``rate_hz``, ``mm/markers`` (visualization_msgs/MarkerArray in
-``odom``, so no TF is needed): the plan's EE path (``mm/plan``, its last metres), the EE trail (FK of the measured
+``odom``, so no TF is needed): the plan's EE path (``mm/plan``), the EE trail (FK of the measured
 ``joint_states`` and ``odom``) and the base footprint. The stand-in publishes its obstacles itself
 (``sim/obstacles``). Its status goes to ``mm/robot_view/status`` and ``/diagnostics``.
 
@@ -31,13 +31,11 @@ from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.nodes.plan_wire import PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
-from mm_coordination.plan import SL_P_EE_W, PlanWindow
+from mm_coordination.plan import SL_P_EE_W
 
 DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MARKERS_TOPIC = "mm/markers"
-#: The plan's EE path drawn: its last 5 m of s (a shift-long plan would grow the view without bound).
-VIEW_WINDOW = PlanWindow(behind_s=5.0, behind_rows=20000)
 
 PARAMS = [
     ParamSpec("rate_hz", 5.0, "marker rate [Hz]", 0.1, 50.0, read_only=True),
@@ -104,7 +102,6 @@ class RobotViewNode(Node):
         stamp_ns = self.get_clock().now().nanoseconds
         markers = []
         plan = self.receiver.plan
-        VIEW_WINDOW.apply(plan, plan.s_end)  # the path's last metres: the view's memory stays flat
         if len(plan):
             markers.append(line_marker("plan ee path", _thin(plan.rows[:, SL_P_EE_W], 0.002),
                                        (0.1, 0.1, 0.1, 0.7), 0.006, stamp_ns))
@@ -125,8 +122,7 @@ class RobotViewNode(Node):
         status = DiagnosticStatus(name="mm/robot_view", hardware_id="mm",
                                   level=DiagnosticStatus.OK if ready else DiagnosticStatus.WARN,
                                   message="drawing" if ready else "waiting for joint_states and odom")
-        status.values = [KeyValue(key="plan_samples", value=str(self.receiver.plan.end_index)),
-                         KeyValue(key="plan_rows_held", value=str(len(self.receiver.plan))),
+        status.values = [KeyValue(key="plan_samples", value=str(len(self.receiver.plan))),
                          KeyValue(key="trail_points", value=str(len(self.trail))),
                          KeyValue(key="marker_arrays", value=str(self.published))]
         msg = DiagnosticArray(status=[status])

@@ -35,9 +35,7 @@ fault kind's count and time to a safe stop, the non-finite commands, the runaway
 supervisor's invariant violations.
 
 Output: a JSON summary on stdout and in ``OUT/soak.json`` (duration, aggregate rate, per-topic
-counts, lost messages, RSS start/end/max and slope per process, CPU, and the share of the run in
-which the Joy profile deflects the puck: the plan grows only then, so the RSS slopes are read
-beside it). Exit code 0 when no message
+counts, lost messages, RSS start/end/max and slope per process, CPU). Exit code 0 when no message
 was lost and no node died, 1 otherwise, 2 on a bad argument or an existing ``--out``.
 """
 
@@ -317,17 +315,6 @@ def recorder_graph(bag: Path, stop_timeout_s: float) -> GraphConfig:
     return GraphConfig(nodes=(spec,), name="recorder", ready_timeout_s=30.0, stop_timeout_s=stop_timeout_s)
 
 
-def joy_moving_fraction(seed: int, duration_s: float, rate_hz: float = 50.0) -> float:
-    """The share of ``duration_s`` [s] in which the soak's Joy profile deflects the puck (any axis
-    beyond 0.01): the plan grows only then, so memory that grows with the plan shows only then."""
-    from mm_bringup.joy_profiles import make_profile
-
-    profile = make_profile("seeded_human", seed=seed, duration=round(duration_s + 30.0, 1))
-    times = np.arange(0.0, duration_s, 1.0 / rate_hz)
-    moving = sum(1 for t in times if max(abs(a) for a in profile.sample(float(t)).axes) > 0.01)
-    return moving / max(len(times), 1)
-
-
 def _ros_env() -> None:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
@@ -452,7 +439,6 @@ def soak(out: Path, minutes: float, config_path: Path, seed: int = 0, sample_per
         "topics_never_seen": sorted(set(DEFAULT_TOPICS) - set(topics)),
         "topics": topics,
         "processes": sampler.summary(warmup_s=min(60.0, 0.25 * elapsed_s)),
-        "joy_moving_fraction": round(joy_moving_fraction(seed, elapsed_s), 3),
         "exit_codes": {**graph_codes, **recorder_codes},
         "node_deaths": died,
         "load_avg_1min": [round(loads[0][0], 2), round(loads[-1][0], 2)],

@@ -151,20 +151,6 @@ class ControlCycle:
         self.period_s = self.config.period_s  # the usual period, smoothed [s]
         self.last: CycleOutput | None = None
 
-    def read_from(self, plan: Plan) -> float:
-        """The smallest s [m] the next cycle may read ``plan`` at (-inf: no cycle on it yet).
-
-        The law reads at its reference (at the arm's, s_a plus its lead, and from s* when the
-        reference begins), the supervisor around the EE's match.
-        """
-        last = self.last
-        if last is None or not len(plan) or not _same_name(plan_id(plan), self._plan_name):
-            return -math.inf
-        s = min(float(last.command.s_ref), self.supervisor.s_read_from)
-        if last.estimate is not None:
-            s = min(s, float(last.estimate.s_star))
-        return s
-
     def hold_still(self) -> None:
         """Zeros went out instead of a cycle's command (a watchdog): the limiter continues from them."""
         self._u_sent = np.zeros(self.model.n_u)

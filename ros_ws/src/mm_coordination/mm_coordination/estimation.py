@@ -46,13 +46,6 @@ class EstimationCycle:
         """Whether the estimate runs on this very plan object (a new plan needs :meth:`begin`)."""
         return self.estimator is not None and plan is self._plan
 
-    def read_from(self, plan: Plan) -> float:
-        """The smallest s [m] the estimate may still read ``plan`` at (-inf: not estimating on it)."""
-        if not self.holds(plan):
-            return -math.inf
-        assert self.estimator is not None
-        return self.estimator.s_read_from
-
     def begin(self, plan: Plan, s0: float = 0.0) -> None:
         """Estimate on ``plan`` from now on, starting the search at ``s0`` [m] (clamped to the plan)."""
         self._plan = plan

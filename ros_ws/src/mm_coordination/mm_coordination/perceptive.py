@@ -299,12 +299,6 @@ class SStarEstimator:
         """Current s* [m]."""
         return self._s_star
 
-    @property
-    def s_read_from(self) -> float:
-        """The smallest s the next update may read the plan at [m]: its searches start at the last
-        matches (the base's may trail s* over a stretch where the plan barely moves the base)."""
-        return min(self._m_b, self._m_a, self._s_star)
-
     # ------------------------------------------------------------- matching
     def _search(
         self, cols: slice, feature: list[float], weights: tuple[float, ...], s_seed: float, quat: bool,

@@ -58,7 +58,6 @@ __all__ = [
     "PlanError",
     "PlanGenerator",
     "PlanPoint",
-    "PlanWindow",
     "PushResult",
     "ROW_SIZE",
     "SL_BASE",
@@ -188,53 +187,21 @@ class PlanPoint:
 class Plan:
     """Growing table of plan samples, strictly increasing in s; O(1) amortised append.
 
-    A plan may hold only a window of its samples: :meth:`release_before` tells it which samples
-    its holder no longer needs, and they are dropped when room is needed instead of growing the
-    storage, so a holder that keeps releasing keeps a bounded table however long the plan gets.
-    Plan indexes (``first_index``, ``end_index``, chunk indexes, :meth:`to_rows`) count from the
-    plan's first sample ever; ``rows``, ``s``, ``t`` and segment numbers count the samples held.
-
     Args:
         capacity: Initial number of rows allocated (grows by doubling).
-        first_index: Plan index of the first sample appended (a window joined under way).
-        name: The plan's name (:func:`plan_id`); None: the ``t`` of the first sample appended.
     """
 
-    def __init__(self, capacity: int = 1024, first_index: int = 0, name: float | None = None) -> None:
+    def __init__(self, capacity: int = 1024) -> None:
         capacity = max(int(capacity), 2)
         self._rows = np.empty((capacity, ROW_SIZE))
         self._s = np.empty(capacity)  # contiguous copies for binary search
         self._t = np.empty(capacity)
         self._n = 0
         self._out = np.empty(ROW_SIZE)
-        self._base = int(first_index)  # plan index of stored row 0
-        self._keep = self._base  # plan index of the first sample still needed
-        self._name = math.nan if name is None else float(name)
 
     # ----------------------------------------------------------------- storage
     def __len__(self) -> int:
-        """Number of samples held (the window; ``end_index`` counts the whole plan)."""
         return self._n
-
-    @property
-    def first_index(self) -> int:
-        """Plan index of the first sample held."""
-        return self._base
-
-    @property
-    def end_index(self) -> int:
-        """Plan index one past the last sample: how many samples the plan has had in all."""
-        return self._base + self._n
-
-    @property
-    def needed_index(self) -> int:
-        """Plan index of the first sample not released: the window a late joiner must receive."""
-        return min(max(self._keep, self._base), max(self.end_index - 1, self._base))
-
-    @property
-    def name(self) -> float:
-        """The plan's name: the ``t`` of its first sample ever [s] (NaN before any sample)."""
-        return self._name
 
     @property
     def rows(self) -> np.ndarray:
@@ -261,47 +228,18 @@ class Plan:
         """Nominal time of the last sample [s] (0 for an empty plan)."""
         return float(self._t[self._n - 1]) if self._n else 0.0
 
-    @property
-    def nbytes(self) -> int:
-        """Bytes of sample storage allocated (rows and the s, t copies)."""
-        return self._rows.nbytes + self._s.nbytes + self._t.nbytes
-
-    def release_before(self, s: float) -> None:
-        """The holder reads nothing of the plan before the segment that contains ``s`` [m] any more.
-
-        Those samples are dropped the next time the storage is full (one copy of the window
-        then, instead of a doubling), never the last two, and a release never moves back.
-        """
-        n = self._n
-        if n < 3 or not s > float(self._s[0]):
-            return
-        i, _ = self.segment_at(s)
-        self._keep = max(self._keep, self._base + min(i, n - 2))
-
-    def rejoin(self, first_index: int) -> None:
-        """Drop every sample held; the same plan continues at plan index ``first_index`` (a window
-        received after lost chunks)."""
-        self._base = self._keep = int(first_index)
-        self._n = 0
-
     def _reserve(self, n_total: int) -> None:
         cap = self._rows.shape[0]
         if n_total <= cap:
             return
-        drop = min(max(self._keep - self._base, 0), self._n)
-        kept = self._n - drop
-        # Compact in place when that leaves a quarter of the storage free; grow otherwise.
-        new_cap = cap if n_total - drop <= (3 * cap) // 4 else max(n_total - drop, 2 * cap)
-        if new_cap == cap:
-            rows, s, t = self._rows, self._s, self._t
-        else:
-            rows, s, t = np.empty((new_cap, ROW_SIZE)), np.empty(new_cap), np.empty(new_cap)
-        rows[:kept] = self._rows[drop : self._n]  # numpy copies overlapping slices correctly
-        s[:kept] = self._s[drop : self._n]
-        t[:kept] = self._t[drop : self._n]
+        new_cap = max(n_total, 2 * cap)
+        rows = np.empty((new_cap, ROW_SIZE))
+        rows[: self._n] = self._rows[: self._n]
+        s = np.empty(new_cap)
+        s[: self._n] = self._s[: self._n]
+        t = np.empty(new_cap)
+        t[: self._n] = self._t[: self._n]
         self._rows, self._s, self._t = rows, s, t
-        self._base += drop
-        self._n = kept
 
     def append_row(self, row: np.ndarray) -> None:
         """Append one sample (no copy of the plan unless capacity is exceeded).
@@ -318,8 +256,6 @@ class Plan:
             raise PlanError("non-finite s")
         self._reserve(self._n + 1)
         n = self._n
-        if n == 0 and math.isnan(self._name):
-            self._name = float(row[COL_T])
         self._rows[n] = row
         self._s[n] = s
         self._t[n] = row[COL_T]
@@ -331,8 +267,7 @@ class Plan:
         Args:
             rows: (k, ROW_SIZE) or flat (k * ROW_SIZE,) samples in order.
             start_index: Plan index of ``rows[0]`` when known (chunks carry it). Rows the plan
-                already has (held or released) are skipped, so re-sent chunks are harmless; a gap
-                raises.
+                already holds are skipped, so re-sent chunks are harmless; a gap raises.
 
         Returns:
             Number of rows actually appended.
@@ -348,10 +283,9 @@ class Plan:
         if block.ndim != 2 or block.shape[1] != ROW_SIZE:
             raise PlanError(f"plan rows must have {ROW_SIZE} columns, got shape {block.shape}")
         if start_index is not None:
-            end = self.end_index
-            if start_index > end:
-                raise PlanError(f"gap in plan: chunk starts at {start_index}, plan has {end} rows")
-            block = block[end - start_index :]
+            if start_index > self._n:
+                raise PlanError(f"gap in plan: chunk starts at {start_index}, plan has {self._n} rows")
+            block = block[self._n - start_index :]
         if block.shape[0] == 0:
             return 0
         if not np.all(np.isfinite(block)):
@@ -360,8 +294,6 @@ class Plan:
         if np.any(np.diff(s) <= 0.0) or (self._n and not s[0] > self._s[self._n - 1]):
             raise PlanError("s must be strictly increasing across the appended rows")
         k = block.shape[0]
-        if self._n == 0 and math.isnan(self._name):
-            self._name = float(block[0, COL_T])
         self._reserve(self._n + k)
         self._rows[self._n : self._n + k] = block
         self._s[self._n : self._n + k] = s
@@ -369,19 +301,10 @@ class Plan:
         self._n += k
         return k
 
-    def to_rows(self, start: int | None = None, stop: int | None = None) -> np.ndarray:
-        """Copy of the samples of plan indexes ``[start, stop)`` as a (k, ROW_SIZE) array
-        (``ravel()`` it to ship); ``start`` defaults to the first sample held.
-
-        Raises:
-            PlanError: ``start`` is a sample the plan no longer holds.
-        """
-        base = self._base
-        start = base if start is None else int(start)
-        if start < base:
-            raise PlanError(f"plan rows from {start} asked, the plan holds them from {base} on")
-        stop = self.end_index if stop is None else min(stop, self.end_index)
-        return self._rows[start - base : stop - base].copy()
+    def to_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Copy of samples ``[start, stop)`` as a (k, ROW_SIZE) array (``ravel()`` it to ship)."""
+        stop = self._n if stop is None else min(stop, self._n)
+        return self._rows[start:stop].copy()
 
     # ------------------------------------------------------------ evaluation
     def segment_at(self, s: float) -> tuple[int, float]:
@@ -545,54 +468,17 @@ class PlanConfig:
 
 
 def plan_id(plan: Plan) -> float:
-    """The plan's name: its start time, the ``t`` of its first row ever [s] (NaN for an empty plan).
+    """The plan's name: its start time, the ``t`` of its first row [s] (NaN for an empty plan).
 
     An s* estimate carries the name of the plan it was measured on, so that no node applies an s*
     of one plan to another (a new plan after an operator stop or a restart begins at s = 0 again).
-    The name outlives the release of the first rows (:meth:`Plan.release_before`).
     """
-    return plan.name if len(plan) else math.nan
+    return float(plan._t[0]) if plan._n else math.nan
 
 
 def same_plan(plan: Plan, name: float) -> bool:
     """Whether ``name`` (an estimate's ``plan_t0``) names ``plan``."""
-    return len(plan) > 0 and abs(plan.name - name) <= 1e-9
-
-
-@dataclass(frozen=True)
-class PlanWindow:
-    """What a holder keeps of a plan: from ``behind_s`` before the first s its cycle still reads.
-
-    The cycles read a plan near the robot: the estimator forwards from its last matches, the laws
-    at the reference, the supervisor around the EE's match. Behind that, the margin serves what
-    looks back further: a node joining the plan under way (it resumes from an s* a moment old),
-    the supervisor's search of the whole plan held for an EE its tracked match lost. The bag keeps
-    the history. Where the robot creeps (many samples per metre), at most ``behind_rows`` samples
-    are kept behind, so the window is bounded in samples as well as in s.
-
-    Attributes:
-        behind_s: Margin kept behind the first s read [m of s].
-        behind_rows: At most this many samples of that margin [samples].
-    """
-
-    behind_s: float = 0.5
-    behind_rows: int = 5000
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.behind_s) and self.behind_s >= 0.0):
-            raise ValueError(f"behind_s must be finite and >= 0, got {self.behind_s}")
-        if self.behind_rows < 1:
-            raise ValueError(f"behind_rows must be >= 1, got {self.behind_rows}")
-
-    def apply(self, plan: Plan, s_read: float) -> None:
-        """Release what ``plan`` holds before the window of a holder that reads it from ``s_read`` [m].
-
-        A non-finite ``s_read`` (the holder does not know yet where it reads) releases nothing.
-        """
-        if not math.isfinite(s_read) or len(plan) < 3:
-            return
-        i, _ = plan.segment_at(s_read)
-        plan.release_before(max(s_read - self.behind_s, float(plan.s[max(i - self.behind_rows, 0)])))
+    return plan._n > 0 and abs(float(plan._t[0]) - name) <= 1e-9
 
 
 def integrate_base_pose(base_pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:

@@ -113,7 +113,6 @@ class PlanningCycle:
             self.retired_plan = plan_id(self.generator.plan)
         self.generator = None
         self._t_last_push: float | None = None
-        self._robot_s = -math.inf  # the robot's s* on the plan held [m]
 
     # ----------------------------------------------------------------- inputs
     def on_twist(self, twist: np.ndarray, frame: str, t: float) -> bool:
@@ -137,16 +136,8 @@ class PlanningCycle:
     def set_progress(self, s_star: float, plan_name: float) -> None:
         """The robot's progress s* [m] on the plan named ``plan_name``; other plans' s* are ignored."""
         gen = self.generator
-        if gen is None or not same_plan(gen.plan, plan_name) or not math.isfinite(s_star):
-            return
-        self._robot_s = max(self._robot_s, float(s_star))
-        if self.config.limit_backlog:
+        if gen is not None and self.config.limit_backlog and same_plan(gen.plan, plan_name):
             gen.set_progress(s_star)
-
-    def read_from(self) -> float:
-        """Where the robot is on the plan held, s* [m] (-inf before the first s* on it): a node
-        joining the plan under way resumes there, so that is what the plan's window must hold."""
-        return self._robot_s if self.generator is not None else -math.inf
 
     def on_fault(self, plan_name: float) -> str:
         """The controller's supervisor faulted on the plan named ``plan_name``: if that is the plan

@@ -106,12 +106,6 @@ class Supervisor:
         self._s_end_seen = math.nan
         self._t_stopped: float | None = None  # since when the plan stands stopped [s]
 
-    @property
-    def s_read_from(self) -> float:
-        """The smallest s [m] the next check reads the plan from on its tracked match (its search
-        of the whole plan held for an EE the match lost reads whatever the holder keeps)."""
-        return self._s_match - self.config.window_behind_s
-
     # ---------------------------------------------------------------- checks
     def _off_path(self, plan: Plan, position: np.ndarray, rotation: np.ndarray) -> bool:
         """Whether no sample of the plan lies within the tube of the EE (position and angle at one sample).

@@ -28,7 +28,7 @@ from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import distance_to_polyline
 from mm_coordination.perceptive import EstimatorConfig
-from mm_coordination.plan import SL_P_EE_W, Plan, PlanConfig, PlanWindow, integrate_base_pose, plan_id
+from mm_coordination.plan import SL_P_EE_W, Plan, PlanConfig, integrate_base_pose, plan_id
 from mm_coordination.planning import PlanningConfig, PlanningCycle
 
 __all__ = [
@@ -235,7 +235,6 @@ def simulate(
     controller_config: ControllerConfig | None = None,
     plan_config: PlanConfig | None = None,
     estimator_config: EstimatorConfig | None = None,
-    window: PlanWindow | None = None,
 ) -> Trace:
     """Run one scenario in process with one control method.
 
@@ -249,8 +248,6 @@ def simulate(
         controller_config: Controller gains and limits.
         plan_config: Generator configuration.
         estimator_config: Estimator configuration (its method follows ``method`` when None).
-        window: What the cycles keep of the plan, each step (None: all of it; the trace's plan
-            then holds only that window, so ``contour_error`` needs None).
     """
     model = model if model is not None else WholeBodyModel()
     dt = scenario.dt_s
@@ -286,8 +283,6 @@ def simulate(
         out = control.step(plan, est, plan_id(plan), meas, t_now)
         assert out is not None
         cmd = out.command
-        if window is not None:
-            window.apply(plan, min(planning.read_from(), estimation.read_from(plan), control.read_from(plan)))
         plant.step(cmd.u_wheels, cmd.qdot_arm, dt)
         true_pose = model.ee_pose_in_world(plant.base_pose, plant.q_arm)
         rec["t"].append(plant.t)

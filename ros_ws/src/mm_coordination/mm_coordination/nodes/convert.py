@@ -111,13 +111,11 @@ def pose_msg(position: np.ndarray, quaternion_xyzw: np.ndarray, frame_id: str, s
     return msg
 
 
-def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0, tag: str = "") -> Float64MultiArray:
+def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0) -> Float64MultiArray:
     """Encode a table as Float64MultiArray (the plan and perceptive-reference encoding).
 
     Layout: dim[0] = ("rows", n, n*m), dim[1] = (comma-separated field names, m, m), row-major data,
     ``data_offset`` = index of the first row in the whole table (so receivers can de-duplicate).
-    A ``tag`` (what the table belongs to, e.g. the plan's name) is a third dimension of size 1
-    labelled with it: the data are the same n x m values.
     """
     rows = np.atleast_2d(np.asarray(rows, dtype=float))
     n, m = rows.shape
@@ -128,16 +126,9 @@ def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0, tag: 
         MultiArrayDimension(label="rows", size=n, stride=n * m),
         MultiArrayDimension(label=",".join(fields), size=m, stride=m),
     ]
-    if tag:
-        msg.layout.dim.append(MultiArrayDimension(label=tag, size=1, stride=1))
     msg.layout.data_offset = int(first_row)
     msg.data = rows.ravel().tolist()
     return msg
-
-
-def table_tag(msg: Float64MultiArray) -> str:
-    """The ``tag`` of a ``table_msg`` ('' for none)."""
-    return msg.layout.dim[2].label if len(msg.layout.dim) == 3 else ""
 
 
 def table_from_msg(msg: Float64MultiArray) -> tuple[list[str], np.ndarray, int]:
@@ -146,9 +137,8 @@ def table_from_msg(msg: Float64MultiArray) -> tuple[list[str], np.ndarray, int]:
     Raises:
         MessageError: the layout does not describe the data.
     """
-    dims = msg.layout.dim
-    if not (len(dims) == 2 or (len(dims) == 3 and dims[2].size == 1)) or dims[0].label != "rows":
-        raise MessageError("table: layout must be [rows, fields] or [rows, fields, tag]")
+    if len(msg.layout.dim) != 2 or msg.layout.dim[0].label != "rows":
+        raise MessageError("table: layout must be [rows, fields]")
     fields = msg.layout.dim[1].label.split(",")
     n, m = int(msg.layout.dim[0].size), int(msg.layout.dim[1].size)
     if m != len(fields) or len(msg.data) != n * m:

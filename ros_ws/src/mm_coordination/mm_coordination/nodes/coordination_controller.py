@@ -56,7 +56,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
-from mm_coordination.plan import Plan, PlanWindow, plan_id
+from mm_coordination.plan import Plan, plan_id
 from mm_coordination.safety import warn_discovery
 from mm_coordination.supervisor import FAULTS
 
@@ -141,7 +141,6 @@ class CoordinationControllerNode(Node):
         )
         self.cycle = ControlCycle(self.model, self.cycle_config)
         self.receiver = PlanReceiver()
-        self.window = PlanWindow()  # the controller keeps only what its cycle can still read
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.cycles = 0
@@ -266,8 +265,6 @@ class CoordinationControllerNode(Node):
         out = self.cycle.step(plan, self.estimate, self.estimate_plan, self.state.measurement(), now)
         if out is None:
             return
-        if plan is self.receiver.plan:
-            self.window.apply(plan, self.cycle.read_from(plan))
         self.cycles += 1
         if out.command.safe_stop:
             self.zero_cycles += 1
@@ -329,8 +326,7 @@ class CoordinationControllerNode(Node):
             status.level = DiagnosticStatus.ERROR
             status.message = "; ".join(self.qos_problems.values())
         values = {"method": self.p["method"], "cycles": str(self.cycles), "zero_cycles": str(self.zero_cycles),
-                  "plan_samples": str(self.receiver.plan.end_index),
-                  "plan_rows_held": str(len(self.receiver.plan)),
+                  "plan_samples": str(len(self.receiver.plan)),
                   "joint_limit": limit_joints, "singularity": singularity,
                   "condition_number": f"{condition:.1f}", "last_input_error": self.last_input_error,
                   "qos_incompatible": "; ".join(self.qos_problems.values())}
@@ -347,7 +343,7 @@ class CoordinationControllerNode(Node):
         s_star = float(self.estimate.s_star) if self.estimate is not None else math.nan
         self.last_s_star_pub.publish(table_msg(LAST_S_STAR_FIELDS, np.array([[
             self.now_s(), s_star, float(self.estimate_plan), float(plan_id(self.receiver.plan)),
-            float(self.receiver.plan.end_index)]])))
+            float(len(self.receiver.plan))]])))
 
 
 def main(args: list[str] | None = None) -> int:

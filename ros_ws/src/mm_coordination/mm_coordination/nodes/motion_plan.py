@@ -3,9 +3,7 @@
 Subscribes ``/mm/ee_twist_desired`` (TwistStamped from spaceball_teleop), ``/joint_states`` and
 ``/odom`` (the plan starts at the measured robot) and ``/mm/perceptive_reference`` (the robot's
 progress s*, which bounds the backlog). Publishes the plan on ``/mm/plan`` in chunks (see
-plan_wire: the new rows, and now and then the window a late joiner needs) and a diagnostic status
-on ``/mm/motion_plan/status``. The node keeps only that window of the plan (``PlanWindow`` behind
-the robot's s*), so its memory does not grow with the session. A twist older than
+plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. A twist older than
 ``twist_timeout_s`` counts as zero: the plan waits, it never extrapolates a stale command.
 
 Operator stop (mm_coordination.operator): when ``/mm/teleop/active`` (std_msgs/Bool from
@@ -34,14 +32,11 @@ from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanChunker
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.safety import warn_discovery
-from mm_coordination.plan import PlanConfig, PlanWindow
-
-#: How far behind the robot's s* the window re-sent for late joiners begins [m of s].
-JOINER_BEHIND_S = 0.1
+from mm_coordination.plan import PlanConfig
 
 PARAMS = [
     ParamSpec("rate_hz", 50.0, "plan generation rate [Hz]", 1.0, 1000.0, read_only=True),
@@ -80,10 +75,6 @@ class MotionPlanNode(Node):
             operator_timeout_s=self.p["operator_timeout_s"],
             limit_backlog=self.p["limit_backlog"],
         ))
-        # It appends only, so its window is what a node joining under way needs: from a little
-        # behind the robot's s* (the controller's last s*, which a restarted estimator resumes
-        # from, is at most a status period old), kept small since every window goes into the bag.
-        self.window = PlanWindow(behind_s=JOINER_BEHIND_S, behind_rows=1000)
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
@@ -101,7 +92,8 @@ class MotionPlanNode(Node):
         """As at start-up: the next plan starts at the robot as measured from now on."""
         self.planning.start_over()
         self.state = MeasuredState(self.model.params.arm_joints)
-        self.chunker = PlanChunker(self.p["chunk_period_s"])
+        self.published_rows = 0
+        self.t_last_chunk = -1e9
         self.last_reason = "waiting_for_state"
 
     def end_plan(self, why: str) -> None:
@@ -171,7 +163,7 @@ class MotionPlanNode(Node):
         if tick.ended:
             self.get_logger().info(tick.ended)
         if tick.began:
-            self.chunker.begin()
+            self.published_rows = 0
             self.get_logger().info(f"plan starts at base {np.round(state.base_pose, 3).tolist()}, t = {now:.3f} s")
         result = tick.result
         if gen is None or result is None:
@@ -182,11 +174,12 @@ class MotionPlanNode(Node):
                 f"plan backlog {result.backlog_s:.3f} m at its bound: operator input refused until the "
                 "robot catches up", throttle_duration_sec=2.0,
             )
-        self.window.apply(gen.plan, self.planning.read_from())
-        self.chunker.period_s = self.p["chunk_period_s"]
-        chunk = self.chunker.chunk(gen.plan, now)
-        if chunk is not None:
-            self.plan_pub.publish(chunk)
+        n = len(gen.plan)
+        if n > self.published_rows and (now - self.t_last_chunk >= self.p["chunk_period_s"]
+                                        or self.published_rows == 0):
+            self.plan_pub.publish(plan_chunk_msg(gen.plan, self.published_rows, n))
+            self.published_rows = n
+            self.t_last_chunk = now
 
     def publish_status(self) -> None:
         status = DiagnosticStatus(name="mm/motion_plan", hardware_id="mm")
@@ -201,7 +194,7 @@ class MotionPlanNode(Node):
         values = {"reason": self.last_reason}
         if gen is not None:
             values.update(
-                samples=str(gen.plan.end_index), rows_held=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
+                samples=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
                 refused=str(gen.refused_count), holding=str(gen.holding).lower(),
             )
         values["operator_stops"] = str(self.planning.operator.stops)

@@ -1,6 +1,6 @@
 """perceptive_reference node: measured outputs + plan → s_b, s_a and s* (eq. 15).
 
-Subscribes ``/mm/plan`` (transient-local: a restarted node gets the plan's window), ``/joint_states``
+Subscribes ``/mm/plan`` (transient-local: a restarted node gets the whole plan), ``/joint_states``
 and ``/odom``. Publishes ``/mm/perceptive_reference`` (std_msgs/Float64MultiArray, one row with the
 fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
 ``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
@@ -9,9 +9,8 @@ Restart: a transient-local sample dies with its writer, so a restarted node cann
 last s*. It resumes from the last s* the controller received (``mm/controller/last_s_star``, a
 latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``), waiting up to
 ``resume_wait_s`` for it; without a live controller it
-recomputes s* from the measured EE over the plan's window. When the clock runs backwards (the
-stand-in restarted), the node starts over as at start-up and estimates along the new plan. The node
-keeps only the window of the plan its estimate can still read (``PlanWindow``).
+recomputes s* from the measured EE over the whole plan. When the clock runs backwards (the
+stand-in restarted), the node starts over as at start-up and estimates along the new plan.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig
-from mm_coordination.plan import SL_P_EE_W, PlanWindow, plan_id, same_plan
+from mm_coordination.plan import SL_P_EE_W, plan_id, same_plan
 
 REFERENCE_TOPIC = "mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
@@ -67,7 +66,6 @@ class PerceptiveReferenceNode(Node):
         warn_discovery(self.get_logger(), os.environ)
         self.model = WholeBodyModel()
         self.receiver = PlanReceiver()
-        self.window = PlanWindow()
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE_TOPIC, LATCHED_QOS)
@@ -130,7 +128,7 @@ class PerceptiveReferenceNode(Node):
         if self.resume is not None and same_plan(plan, self.resume[0]):
             return plan.s_end >= self.resume[1]
         if self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
-            return plan.end_index >= self.controller_plan[1]
+            return len(plan) >= self.controller_plan[1]
         return False
 
     def on_joints(self, msg: JointState) -> None:
@@ -190,7 +188,6 @@ class PerceptiveReferenceNode(Node):
                 return
             self.estimation.begin(plan, self._initial_s(measurement))
         estimate = self.estimation.step(plan, measurement, now)
-        self.window.apply(plan, self.estimation.read_from(plan))
         self.last_reason = estimate.reason
         row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
                          float(REASONS.index(estimate.reason)), plan_id(self.receiver.plan)]])
@@ -202,8 +199,7 @@ class PerceptiveReferenceNode(Node):
                                   message=self.last_reason)
         est = self.estimation.estimator
         status.values = [KeyValue(key="reason", value=self.last_reason),
-                         KeyValue(key="plan_samples", value=str(self.receiver.plan.end_index)),
-                         KeyValue(key="plan_rows_held", value=str(len(self.receiver.plan)))]
+                         KeyValue(key="plan_samples", value=str(len(self.receiver.plan)))]
         if est is not None:
             status.values.append(KeyValue(key="s_star", value=f"{est.s_star:.4f}"))
         msg = DiagnosticArray(status=[status])
