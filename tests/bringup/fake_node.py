@@ -16,8 +16,23 @@ from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
 
 
+def _deaf_from_the_start() -> bool:
+    """``ignore_sigint`` read from the params file before the node exists: a launcher sees the node
+    once it is created, and its stop must not find it still listening to SIGINT."""
+    argv = sys.argv
+    for i, arg in enumerate(argv[:-1]):
+        if arg == "--params-file":
+            text = Path(argv[i + 1]).read_text(encoding="utf-8")
+            return any(line.split(":", 1)[0].strip() == "ignore_sigint" and line.split(":", 1)[1].strip().lower()
+                       in ("true", "1") for line in text.splitlines() if ":" in line)
+    return False
+
+
 def main() -> int:
     rclpy.init(args=sys.argv)
+    if _deaf_from_the_start():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     node = rclpy.create_node("fake_node")
     value = node.declare_parameter("value", "").value
     exit_after = node.declare_parameter("exit_after", 0.0).value
