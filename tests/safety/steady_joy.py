@@ -30,18 +30,9 @@ _STATE_LEN = 1 + N_BUTTONS + N_AXES
 
 def _publish_joy(state: Any, stats: Any, stop: Any, period_s: float) -> None:
     """Child process body: publish the held Joy every ``period_s`` [s] of wall time until ``stop``."""
-    import os
-
     import rclpy
     from sensor_msgs.msg import Joy
 
-    # The operator's hand is on another machine: a node restart's start-up burst on these 2 cores
-    # must not starve it past the teleop's 0.25 s stale timeout (a 0.32 s gap, stress run of
-    # 2026-12-18, was an operator stop the test had not asked for). Root may raise its priority.
-    try:
-        os.nice(-10)
-    except OSError:
-        pass
     rclpy.init(args=[])
     node = rclpy.create_node("steady_joy", start_parameter_services=False)
     pub = node.create_publisher(Joy, JOY_TOPIC, 10)
