@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import rclpy
+import yaml
 from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import String
 
@@ -22,9 +23,9 @@ def _deaf_from_the_start() -> bool:
     argv = sys.argv
     for i, arg in enumerate(argv[:-1]):
         if arg == "--params-file":
-            text = Path(argv[i + 1]).read_text(encoding="utf-8")
-            return any(line.split(":", 1)[0].strip() == "ignore_sigint" and line.split(":", 1)[1].strip().lower()
-                       in ("true", "1") for line in text.splitlines() if ":" in line)
+            for params in (yaml.safe_load(Path(argv[i + 1]).read_text(encoding="utf-8")) or {}).values():
+                if (params or {}).get("ros__parameters", {}).get("ignore_sigint"):
+                    return True
     return False
 
 
