@@ -9,9 +9,12 @@ it are honoured, e.g. the ``__node`` remapping).
 - QoS adapts to the publishers, as ``ros2 bag record`` does: reliable if every publisher is
   reliable, transient-local if every publisher is (latched topics such as ``/mm/plan`` then
   deliver their history to the recorder). The publishers' offered QoS go into the metadata.
-- Messages are stamped with their receive time [ns] (system time, or ROS time with
-  ``--use-sim-time``: record a simulated run on sim time, so that receive times and header stamps
-  are on one clock and plots by either line up). Chunks are zstd-compressed.
+- Messages are stamped with their receive time [ns]: the time DDS received them, not the time
+  the recorder's callback ran, so a recorder that falls behind still stamps each message when it
+  arrived (mm_bringup/receive_time.py). System time, or ROS time with ``--use-sim-time``: record a
+  simulated run on sim time, so that receive times and header stamps are on one clock and plots
+  by either line up; ``/clock`` is then always subscribed (recorded only if asked for), and a
+  message's time is that of the newest ``/clock`` received before it. Chunks are zstd-compressed.
 - SIGINT and SIGTERM set a flag; the spin loop ends, pending messages are drained and the
   writer is closed normally (MCAP summary, footer, metadata.yaml). The rosbags ``with`` block
   is not used, since rosbags aborts the bag when the block exits by an exception.
@@ -27,6 +30,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import signal
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -37,6 +41,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness
 from rosbags.interfaces import QosReliability, QosTime
 
 from mm_bringup.mcapbag import BagError, McapBagWriter
+from mm_bringup.receive_time import SimTimeAt
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -45,6 +50,7 @@ __all__ = [
     "RecorderConfig",
     "TopicStats",
     "add_arguments",
+    "attach_recording",
     "main",
     "run",
 ]
@@ -80,6 +86,9 @@ DEFAULT_TOPICS: tuple[str, ...] = (
 )
 #: Topics that stay absolute under ``--namespace`` (one per domain, by ROS convention).
 GLOBAL_TOPICS: tuple[str, ...] = ("/diagnostics", "/rosout")
+
+#: The simulator's clock: on sim time, the source of every log time.
+CLOCK_TOPIC = "/clock"
 
 #: Never recorded with ``--all`` (ROS infrastructure).
 EXCLUDED_WITH_ALL: tuple[str, ...] = ("/parameter_events",)
@@ -197,7 +206,16 @@ def import_message_class(msgtype: str) -> type:
         raise BagError(f"message type {msgtype} is not installed: {error}") from error
 
 
-def _build_node(config: RecorderConfig, bag: McapBagWriter, node: Any) -> Any:
+def _clock_from_cdr(data: bytes) -> tuple[int, int]:
+    """(sec, nanosec) of a serialized ``rosgraph_msgs/msg/Clock`` (CDR, either byte order)."""
+    if len(data) < 12:
+        raise BagError(f"a /clock message of {len(data)} bytes")
+    order = "<" if data[1] == 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    return sec, nanosec
+
+
+def attach_recording(config: RecorderConfig, bag: McapBagWriter, node: Any) -> dict[str, "TopicStats"]:
     """Attach discovery and recording to an rclpy node; returns the stats table."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -205,9 +223,31 @@ def _build_node(config: RecorderConfig, bag: McapBagWriter, node: Any) -> Any:
     warned: set[str] = set()
     subscriptions: list[Any] = []
     clock = node.get_clock()
+    sim_time = SimTimeAt()
+    subscribed: set[str] = set()
+    clock_source: list[Any] = []  # the /clock subscription, once there is a publisher (sim time)
 
-    def stamp() -> int:
-        return clock.now().nanoseconds if config.use_sim_time else time.time_ns()
+    def take_clock_until(received_ns: int) -> None:
+        """Take the /clock samples waiting in their queue up to the first one received after
+        ``received_ns``: the sim time then is known exactly, whatever order the executor serves
+        the queues in."""
+        sub = clock_source[0]
+        while sim_time.newest_received_ns is None or sim_time.newest_received_ns <= received_ns:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            sub.callback(*taken)
+
+    def stamp(info: dict[str, Any]) -> int:
+        """The log time of a message DDS received at ``info['received_timestamp']`` (wall)."""
+        received = int(info.get("received_timestamp") or 0) or time.time_ns()
+        if not config.use_sim_time:
+            return received
+        if clock_source:
+            take_clock_until(received)
+        sim = sim_time.at(received)
+        return clock.now().nanoseconds if sim is None else sim  # before the first /clock: the node's
 
     def warn_once(topic: str, text: str) -> None:
         if topic not in warned:
@@ -223,6 +263,7 @@ def _build_node(config: RecorderConfig, bag: McapBagWriter, node: Any) -> Any:
         if not bag.knows(msgtype):
             warn_once(topic, f"type {msgtype} has no definition in the ROS 2 Jazzy type store")
             return
+        record_it = config.wants(topic)
         profiles = [info.qos_profile for info in publishers]
         reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
         latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
@@ -232,27 +273,38 @@ def _build_node(config: RecorderConfig, bag: McapBagWriter, node: Any) -> Any:
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
-        connection = bag.add_connection(topic, msgtype, [qos_to_rosbags(p) for p in profiles])
+        is_clock = config.use_sim_time and topic == CLOCK_TOPIC
+        connection = bag.add_connection(topic, msgtype, [qos_to_rosbags(p) for p in profiles]) if record_it else None
         entry = TopicStats(msgtype)
-        stats[topic] = entry
+        subscribed.add(topic)
+        if record_it:
+            stats[topic] = entry
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
             entry.received += 1
+            if is_clock:  # the sim time from its receive time on (Clock's CDR: 4 header bytes, sec, nanosec)
+                sec, nanosec = _clock_from_cdr(data)
+                sim_time.add(int(info.get("received_timestamp") or 0) or time.time_ns(), sec * 1_000_000_000 + nanosec)
+            if connection is None:
+                return
             try:
-                bag.write(connection, stamp(), data)
+                bag.write(connection, stamp(info), data)
             except Exception as error:  # noqa: BLE001 - never raise out of a callback; counted
                 warn_once(topic + " (write)", f"write failed: {error}")
                 return
             entry.written += 1
 
-        subscriptions.append(node.create_subscription(cls, topic, on_message, qos, raw=True))
+        subscription = node.create_subscription(cls, topic, on_message, qos, raw=True)
+        subscriptions.append(subscription)
+        if is_clock:
+            clock_source.append(subscription)
         node.get_logger().info(
-            f"recording {topic} [{msgtype}] ({'reliable' if reliable else 'best effort'}"
-            f"{', transient local' if latched else ''})")
+            f"{'recording' if record_it else 'following'} {topic} [{msgtype}] "
+            f"({'reliable' if reliable else 'best effort'}{', transient local' if latched else ''})")
 
     def discover() -> None:
         for topic, types in node.get_topic_names_and_types():
-            if topic in stats or not config.wants(topic):
+            if topic in subscribed or not (config.wants(topic) or (config.use_sim_time and topic == CLOCK_TOPIC)):
                 continue
             if len(types) != 1:
                 warn_once(topic, f"has several types {types}")
@@ -299,7 +351,7 @@ def record(config: RecorderConfig, ros_args: list[str] | None = None, node_name:
             node_name, context=context,
             parameter_overrides=[Parameter("use_sim_time", value=config.use_sim_time)])
         bag.open()
-        stats = _build_node(config, bag, node)
+        stats = attach_recording(config, bag, node)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         started = time.monotonic()

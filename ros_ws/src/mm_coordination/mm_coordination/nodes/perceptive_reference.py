@@ -7,9 +7,10 @@ fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
 
 Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
 last s*. It resumes from the last s* the controller received (``mm/controller/last_s_star``, a
-latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``), waiting up to
-``resume_wait_s`` for it; without a live controller it
-recomputes s* from the measured EE over the whole plan. When the clock runs backwards (the
+latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``), waiting for it while news
+keeps coming (the controller discovered, its word, the plan's history) and ``resume_wait_s`` after
+the last news (mm_coordination/join_wait.py); without a live controller it recomputes s* from the
+measured EE over the whole plan. When the clock runs backwards (the
 stand-in restarted), the node starts over as at start-up and estimates along the new plan.
 """
 
@@ -32,6 +33,7 @@ from mm_coordination.nodes.convert import MessageError, table_from_msg, table_ms
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.estimation import EstimationCycle
+from mm_coordination.join_wait import JoinWait
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
@@ -52,8 +54,9 @@ PARAMS = [
     ParamSpec("state_timeout_s", 0.2, "older measurements stop the estimate [s]", 0.01, 5.0),
     ParamSpec("window_ahead_s", 0.15, "search window ahead of the previous s [m]", 0.001, 10.0,
               read_only=True),
-    ParamSpec("resume_wait_s", 1.0, "joining a plan under way, wait this long for the controller's last "
-              "s* before recomputing s* from the measured EE alone [s]", 0.0, 10.0, read_only=True),
+    ParamSpec("resume_wait_s", 1.0, "joining a plan under way, wait this long after the last news of the "
+              "controller's last s* (the controller seen, its word, the plan's history) before recomputing "
+              "s* from the measured EE alone [s]", 0.0, 10.0, read_only=True),
 ]
 
 
@@ -85,7 +88,7 @@ class PerceptiveReferenceNode(Node):
         self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
         self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
         self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
-        self.t_started: float | None = None
+        self.join_wait = JoinWait(self.p["resume_wait_s"])
         self.estimation = EstimationCycle(self.model, EstimatorConfig(
             method=METHOD_TO_ESTIMATOR[self.p["method"]],
             characteristic_length_m=self.p["characteristic_length_m"],
@@ -130,6 +133,15 @@ class PerceptiveReferenceNode(Node):
         if self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
             return len(plan) >= self.controller_plan[1]
         return False
+
+    def _join_news(self, plan) -> tuple:
+        """What this node knows of the controller's word: the wait goes on while it changes."""
+        growing = None  # our copy of the plan, while it is short of what the controller holds
+        if self.resume is not None and same_plan(plan, self.resume[0]) and plan.s_end < self.resume[1]:
+            growing = len(plan)
+        elif self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
+            growing = len(plan)
+        return (self.count_publishers(LAST_S_STAR_TOPIC), self.resume, self.controller_plan, growing)
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -177,13 +189,11 @@ class PerceptiveReferenceNode(Node):
             return
         plan = self.receiver.plan
         if not self.estimation.holds(plan):
-            if self.t_started is None:
-                self.t_started = now
-            # Joining a plan under way (a restart): wait a moment for the controller's last s* and
-            # for the whole plan (its history arrives in a burst, so its length says nothing yet;
-            # its age does). A fresh plan starts at s* = 0 and needs nobody's word.
+            # Joining a plan under way (a restart): wait for the controller's last s* and for the
+            # whole plan (its history arrives in a burst, so its length says nothing yet; its age
+            # does) while news of them keeps coming. A fresh plan starts at s* = 0: nobody's word.
             if (self._joining(plan, now) and not self._ready_to_join(plan)
-                    and now - self.t_started < self.p["resume_wait_s"]):
+                    and self.join_wait.waiting(self._join_news(plan), now)):
                 self.last_reason = "waiting_for_resume"
                 return
             self.estimation.begin(plan, self._initial_s(measurement))
