@@ -145,5 +145,37 @@ def test_sigterm_stops_the_running_suite_and_writes_the_tally(tmp_path: Path) ->
     assert "0 of 0 runs green" in (out / "tally.txt").read_text(), output
 
 
+def test_a_stop_while_the_suite_is_being_started_still_stops_it(tmp_path: Path, monkeypatch) -> None:
+    """A SIGTERM that arrives while ``Popen`` is still starting the suite (the suite already runs)
+    is taken once the suite is ours, and stops it: raised from inside ``Popen`` it left the suite
+    running with nothing to stop it."""
+    import threading
+
+    from mm_bringup import stress_suite
+
+    real_popen = subprocess.Popen
+    started: list[int] = []
+
+    def popen_then_sigterm(*args, **kwargs):
+        child = real_popen(*args, **kwargs)
+        started.append(child.pid)
+        # to this thread, so that no other thread of the test process takes it
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+        time.sleep(0.1)  # s: a handler that could run here would raise here
+        return child
+
+    monkeypatch.setattr(stress_suite.subprocess, "Popen", popen_then_sigterm)
+    previous = signal.signal(signal.SIGTERM, stress_suite._raise_exit)
+    try:
+        with open(tmp_path / "log", "w", encoding="utf-8") as log, pytest.raises(SystemExit):
+            stress_suite._run_child(["sleep", "60"], tmp_path, dict(os.environ), log)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert started
+    with pytest.raises(ProcessLookupError):
+        os.kill(started[0], 0)  # stopped and reaped
+    assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # the stops unblocked again
+
+
 def test_cli_knows_the_command() -> None:
     assert cli.COMMANDS["stress-suite"][0] == "mm_bringup.stress_suite"

@@ -148,7 +148,17 @@ class GraphProbe(Probe):
         self.joy.set(self.joy.axes, buttons)
 
     def _on_clock(self, msg: Clock) -> None:
-        self.clock = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        if t < self.clock - 1.0:
+            # A new world (the stand-in restarted, sim time from 0). What was taken in so far is
+            # tagged with the old world's clock, including commands of the new world that reached
+            # the probe before the new world's first /clock did (its /clock is matched afresh):
+            # tagged 50.3 s, they read as late and as a jump in a new world at 0.8 s (stress run
+            # of 2026-12-18), and outlived the test in this shared graph.
+            for samples in (self.cmd, self.arm, self.twist, self.s_star, self.operator_stops):
+                samples.clear()
+            self._arm_stamp = math.nan
+        self.clock = t
 
     def _on_cmd(self, msg: Twist) -> None:
         self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp)))

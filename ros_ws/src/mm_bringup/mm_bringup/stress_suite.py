@@ -193,19 +193,36 @@ def clone_env(domain_id: int) -> dict[str, str]:
     return env
 
 
-def _default_sigint() -> None:  # runs in the child between fork and exec
+#: The stops this command obeys (Ctrl-C, SIGTERM).
+STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
+
+
+def _default_signals() -> None:  # runs in the child between fork and exec
     # A command started in the background by a shell inherits SIGINT ignored, and Python then
-    # installs no KeyboardInterrupt handler: the suite could not be stopped cleanly.
+    # installs no KeyboardInterrupt handler: the suite could not be stopped cleanly. The stops
+    # blocked while the child was started must not stay blocked in it.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
 def _run_child(command: Sequence[str], cwd: Path, env: dict[str, str], log: Any) -> int:
     """Run ``command`` in a session of its own; if this process is interrupted (Ctrl-C, SIGTERM),
     stop the whole run first (SIGINT, so pytest stops its graphs; then SIGTERM and SIGKILL,
-    STOP_GRACE_S apart), so no suite is left running without its tally."""
-    child = subprocess.Popen(list(command), cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=log,
-                             stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=_default_sigint)
+    STOP_GRACE_S apart), so no suite is left running without its tally.
+
+    A stop that arrives while the child is being started waits until the child is ours (the
+    stops are blocked around ``Popen``): raised from inside ``Popen``, it once left the child
+    running with nothing to stop it (the stress-suite's own SIGTERM test, under load).
+    """
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
+        child = subprocess.Popen(list(command), cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                 stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=_default_signals)
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        raise
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)  # a stop that came meanwhile is taken here
         return child.wait()
     except BaseException:
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
