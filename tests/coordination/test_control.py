@@ -188,6 +188,44 @@ def test_lead_shrinks_to_lead_blocked_while_the_slower_subsystem_does_not_move(m
     assert leads["blocked"] < leads["lagging"] - 0.005, leads
 
 
+def test_an_arm_held_by_an_obstacle_presses_only_lead_arm_blocked_ahead(model: WholeBodyModel, plan: Plan) -> None:
+    """The arm's progress frozen at its measured EE (friction holds it) while the base moves as
+    asked: after a second the arm is commanded from a reference lead_arm_blocked_s ahead of the
+    EE, not lead_arm_s (its EE error, hence the joint command that shoves the base, shrinks)."""
+    s_held = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    ee_error, qdot = {}, {}
+    for label, blocked_lead in (("shrinking", 0.001), ("fixed", 0.01)):
+        cfg = ControllerConfig(lead_arm_s=0.01, lead_arm_blocked_s=blocked_lead)
+        ctrl = make_controller("perceptive", model, cfg)
+        m0 = measurement_at(plan, 50)
+        p_ee = model.ee_pose_in_world(m0.base_pose, m0.q_arm).translation
+        for k in range(100):
+            m = measurement_at(plan, 50, t=t + 0.01 * k)._replace(base_velocity=np.zeros(2))
+            cmd = ctrl.step(plan, m, Estimate(s_held + 0.05, s_held, s_held, "tracking", 1.0, t + 0.01 * k, 0.0, 0.0),
+                            t + 0.01 * k, 0.01)
+        ee_error[label] = float(np.linalg.norm(cmd.p_ee_desired_in_world - p_ee))
+        qdot[label] = float(np.abs(cmd.qdot_arm).max())
+    assert ee_error["shrinking"] < 0.0025 < 0.005 < ee_error["fixed"], ee_error
+    assert qdot["shrinking"] < 0.4 * qdot["fixed"], qdot
+
+
+def test_an_arm_whose_ee_moves_on_along_the_plan_keeps_its_lead(model: WholeBodyModel, plan: Plan) -> None:
+    """s_a frozen (as at a reversal's cusp, where the EE moves on along the next leg before the
+    estimate can tell the legs apart) while the measured EE moves along the plan: the arm is not
+    held, so its reference stays lead_arm_s ahead of s_a (a shrunk lead could not carry it across)."""
+    cfg = ControllerConfig(lead_arm_s=0.01, lead_arm_blocked_s=0.001)
+    ctrl = make_controller("perceptive", model, cfg)
+    s_held = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    for k in range(60):
+        m = measurement_at(plan, 50 + k, t=t + 0.01 * k)._replace(base_velocity=np.zeros(2))
+        cmd = ctrl.step(plan, m, Estimate(s_held + 0.05, s_held, s_held, "tracking", 1.0, t + 0.01 * k, 0.0, 0.0),
+                        t + 0.01 * k, 0.01)
+    expected = plan.at(min(s_held + cfg.lead_arm_s, cmd.s_ref)).p_ee_in_world
+    assert np.linalg.norm(cmd.p_ee_desired_in_world - expected) < 2e-4, (cmd.p_ee_desired_in_world, expected)
+
+
 def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
     with pytest.raises(ValueError, match="unknown control method"):
         make_controller("teleport", model)
@@ -195,6 +233,8 @@ def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
         ControllerConfig(lead_max_s=0.01, lead_ramp_s=0.02)
     with pytest.raises(ValueError, match="gain_ee_per_s"):
         ControllerConfig(gain_ee_per_s=0.0)
+    with pytest.raises(ValueError, match="lead_arm_blocked_s"):
+        ControllerConfig(lead_arm_s=0.01, lead_arm_blocked_s=0.02)
 
 
 @pytest.mark.parametrize("method", ["perceptive", "perceptive_paper"])

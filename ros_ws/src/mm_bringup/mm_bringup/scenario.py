@@ -77,6 +77,7 @@ CONTROLLER_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "lead_max_s": (0.02, 0.001, 10.0),  # m of s
     "lead_ramp_s": (0.01, 0.001, 10.0),  # m of s
     "lead_arm_s": (0.01, 0.001, 10.0),  # m of s
+    "lead_arm_blocked_s": (0.001, 0.0001, 10.0),  # m of s
     "lead_blocked_s": (0.008, 0.0, 10.0),  # m of s
     "measurement_timeout_s": (0.2, 0.01, 5.0),  # s
     "estimate_timeout_s": (0.2, 0.01, 5.0),  # s
@@ -432,6 +433,8 @@ class Scenario:
             lead_max_s=lead_max,
             lead_ramp_s=min(float(self.controller_value("lead_ramp_s")), lead_max),
             lead_arm_s=float(self.controller_value("lead_arm_s")),
+            lead_arm_blocked_s=min(float(self.controller_value("lead_arm_blocked_s")),
+                                   float(self.controller_value("lead_arm_s"))),
             lead_blocked_s=min(float(self.controller_value("lead_blocked_s")), lead_max),
             measurement_timeout_s=float(self.controller_value("measurement_timeout_s")),
             estimate_timeout_s=float(self.controller_value("estimate_timeout_s")),

@@ -149,6 +149,8 @@ class ControllerConfig:
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
         lead_arm_s: Largest lead of the arm's own reference over the arm's measured progress s_a
             [m of s].
+        lead_arm_blocked_s: That lead while the arm makes none of the progress it is asked for
+            (an obstacle holds the EE) [m of s]; it grows to ``lead_arm_s`` as the arm follows.
         lead_blocked_s: The reference's lead over s* while the slower subsystem is commanded and
             does not move (blocked) [m of s]; it grows to ``lead_max_s`` as that one follows.
         block_min_speed: Below this speed in its plan [m/s of (v, L omega), or m/s of s] a
@@ -195,6 +197,7 @@ class ControllerConfig:
     lead_max_s: float = 0.02
     lead_ramp_s: float = 0.01
     lead_arm_s: float = 0.01
+    lead_arm_blocked_s: float = 0.001
     lead_blocked_s: float = 0.008
     block_min_speed: float = 0.01
     block_filter_s: float = 0.1
@@ -224,6 +227,7 @@ class ControllerConfig:
             "lead_max_s",
             "lead_ramp_s",
             "lead_arm_s",
+            "lead_arm_blocked_s",
             "lead_blocked_s",
             "block_min_speed",
             "block_filter_s",
@@ -247,6 +251,8 @@ class ControllerConfig:
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
         if self.lead_blocked_s > self.lead_max_s:
             raise ValueError(f"lead_blocked_s ({self.lead_blocked_s}) must not exceed lead_max_s ({self.lead_max_s})")
+        if self.lead_arm_blocked_s > self.lead_arm_s:
+            raise ValueError(f"lead_arm_blocked_s ({self.lead_arm_blocked_s}) must not exceed lead_arm_s ({self.lead_arm_s})")
         if self.lead_ramp_s > self.lead_max_s:
             raise ValueError(f"lead_ramp_s ({self.lead_ramp_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.nullspace_every < 1:
@@ -618,6 +624,10 @@ class PerceptiveController(Controller):
         self._s_ref: float | None = None
         self._s_a_prev: float | None = None
         self._response = 1.0  # the slower subsystem's responsiveness, filtered
+        self._ee_prev: tuple[np.ndarray, np.ndarray] | None = None
+        self._arm_tangent: np.ndarray | None = None  # the plan's direction at the arm's reference
+        self._ee_progress = math.nan  # the measured EE's motion along it [m of s per s]
+        self._arm_response = 1.0  # the arm's responsiveness to its own reference, filtered
         self._arm_guarded = False
 
     def arm_guarded(self, guarded: bool) -> None:
@@ -687,6 +697,40 @@ class PerceptiveController(Controller):
             return self._resolver.solve(jacobian, twist, u0)
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
+
+    def _arm_lead(self, s_ref: float, rate_ref: float, s_a: float, dt: float) -> float:
+        """How far the arm's own reference may lead its measured progress s_a now [m of s].
+
+        ``lead_arm_s`` while the arm's EE progresses as fast as the arm is asked to move it, down
+        to ``lead_arm_blocked_s`` while it makes no progress. Asked is the larger of the
+        reference's rate and the rate at which the EE gain closes the arm's gap to the reference;
+        achieved is the EE's measured motion along the plan's direction at the arm's reference
+        (:meth:`_track_ee_progress`: at a reversal's cusp s_a stands still while the EE moves on
+        along the next leg, and an EE sliding along an obstacle makes no progress). Low-passed
+        over ``block_filter_s`` as the slower subsystem's responsiveness is. An arm held by an
+        obstacle whose joints still move (the reaction shoves the base) thus stops pressing a
+        full lead deep, and still feels the obstacle go.
+        """
+        cfg = self.config
+        asked = max(rate_ref, cfg.gain_ee_per_s * max(s_ref - s_a, 0.0))
+        achieved = self._ee_progress if math.isfinite(self._ee_progress) else asked
+        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
+        self._arm_response += min(1.0, dt / cfg.block_filter_s) * (response - self._arm_response)
+        return cfg.lead_arm_blocked_s + (cfg.lead_arm_s - cfg.lead_arm_blocked_s) * self._arm_response
+
+    def _track_ee_progress(self, pose: pin.SE3, dt: float, arm_row: np.ndarray) -> None:
+        """The measured EE's motion since the last cycle along the plan's direction at the arm's
+        reference then [m of s per s] (that direction is kept for the next cycle)."""
+        length = self.config.characteristic_length_m
+        if self._ee_prev is not None and self._arm_tangent is not None:
+            p_prev, r_prev = self._ee_prev
+            motion = np.concatenate((pose.translation - p_prev, length * pin.log3(pose.rotation @ r_prev.T)))
+            self._ee_progress = float(self._arm_tangent @ motion) / dt
+        self._ee_prev = (pose.translation.copy(), pose.rotation.copy())
+        direction = arm_row[SL_TWIST_EE_W].copy()
+        direction[3:] *= length
+        norm = float(np.linalg.norm(direction))
+        self._arm_tangent = direction / norm if norm > 1e-9 else None
 
     def _lead(self, plan: Plan, s_ref: float, estimate: Estimate, measurement: Measurement, dt: float) -> float:
         """How far the reference may lead s* now [m of s]: ``lead_max_s`` while the slower subsystem
@@ -773,9 +817,10 @@ class PerceptiveController(Controller):
         scale = rate_ref / sdot_nom if sdot_nom > 1e-12 and status != "end_of_plan" else 0.0
         # The arm's own reference leads the arm's measured progress by at most lead_arm_s: a light,
         # fast arm tracks within millimetres, so a larger gap means it is blocked, and an arm driven
-        # centimetres into an obstacle shoves the whole robot.
+        # centimetres into an obstacle shoves the whole robot. Held by an obstacle, it presses only
+        # lead_arm_blocked_s ahead: enough to feel the obstacle go.
         arm_row, arm_point = row, point
-        s_arm = estimate.s_a + cfg.lead_arm_s
+        s_arm = estimate.s_a + self._arm_lead(s_ref, rate_ref, estimate.s_a, dt)
         if s_arm < s_ref:
             j, beta = plan._segment_near(s_arm, segment)
             arm_row = plan._interpolate(j, beta, self._arm_buf)
@@ -806,6 +851,7 @@ class PerceptiveController(Controller):
         # arm: one FK + Jacobian pass; columns (v, omega) of J_b J_adm and the arm columns
         q = measurement.q_arm
         jac, pose = model._jacobian_and_pose(base_pose, q)
+        self._track_ee_progress(pose, dt, arm_row)
         jac_arm = jac[:, model._arm_idx_v]
         weight = 1.0 if self._arm_guarded else self._stretch(jac_arm)
         if weight > 0.0:  # the more stretched the arm, the more the base unstretches it

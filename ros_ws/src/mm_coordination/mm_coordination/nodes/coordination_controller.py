@@ -95,6 +95,8 @@ PARAMS = [
     ParamSpec("lead_ramp_s", 0.01, "governor ramp width before lead_max_s [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_arm_s", 0.01, "largest lead of the arm's reference over the arm's progress [m]",
               0.001, 10.0, read_only=True),
+    ParamSpec("lead_arm_blocked_s", 0.001, "lead of the arm's reference over the arm's progress while "
+              "an obstacle holds the arm [m]", 0.0001, 10.0, read_only=True),
     ParamSpec("lead_blocked_s", 0.008, "lead of s_ref over s* while the slower subsystem does not move "
               "as its plan asks (blocked) [m]", 0.0, 10.0, read_only=True),
     ParamSpec("measurement_timeout_s", 0.2, "older measurements give zero commands [s]", 0.01, 5.0,
@@ -129,7 +131,8 @@ class CoordinationControllerNode(Node):
                 gain_ee_per_s=p["gain_ee_per_s"], gain_base_per_s=p["gain_base_per_s"],
                 gain_base_lateral_per_m2=p["gain_base_lateral_per_m2"],
                 lead_max_s=p["lead_max_s"], lead_ramp_s=min(p["lead_ramp_s"], p["lead_max_s"]),
-                lead_arm_s=p["lead_arm_s"], lead_blocked_s=min(p["lead_blocked_s"], p["lead_max_s"]),
+                lead_arm_s=p["lead_arm_s"], lead_arm_blocked_s=min(p["lead_arm_blocked_s"], p["lead_arm_s"]),
+                lead_blocked_s=min(p["lead_blocked_s"], p["lead_max_s"]),
                 measurement_timeout_s=p["measurement_timeout_s"], estimate_timeout_s=p["estimate_timeout_s"],
             ),
             guards=GuardConfig(
