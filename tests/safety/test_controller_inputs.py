@@ -139,9 +139,14 @@ class World(Probe):
 @pytest.fixture(scope="module")
 def world(start_proc):
     # Case 23, node level: settings that are reported but keep discovery on loopback.
+    # This world's arm does not follow the commands (the test sets the joints): to the controller
+    # an arm held by an obstacle, which presses only lead_arm_blocked_s ahead and is commanded a
+    # tenth as much (docs/coordination.md). The cases here judge inputs and guards on the commands
+    # of a free arm, so the held arm's lead is the free one's (the held arm: tests/coordination).
     proc = start_proc("mm_coordination.nodes.coordination_controller",
                       {"status_period_s": 0.05, "joint_limit_margin_rad": MARGIN, "joint_limit_braking_s": BRAKING_S,
-                       "singularity_cond_slow": COND_SLOW, "singularity_cond_halt": COND_HALT},
+                       "singularity_cond_slow": COND_SLOW, "singularity_cond_halt": COND_HALT,
+                       "lead_arm_blocked_s": 0.01},
                       env={"ROS_LOCALHOST_ONLY": "1", "ROS_STATIC_PEERS": "127.0.0.1"})
     w = World()
     assert w.spin_until(lambda: len(w.cmd) > 3, 30.0), "controller published nothing:\n" + proc.log()
