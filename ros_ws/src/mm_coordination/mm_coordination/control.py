@@ -698,6 +698,13 @@ class PerceptiveController(Controller):
         except np.linalg.LinAlgError:  # numerically singular despite the damping: hold the arm
             return np.zeros(jacobian.shape[1])
 
+    def _filtered_response(self, filtered: float, asked: float, achieved: float, dt: float) -> float:
+        """A responsiveness (what was achieved over what was asked, in [0, 1]; 1 when too little
+        is asked to tell) low-passed over ``block_filter_s``: the new value of ``filtered``."""
+        cfg = self.config
+        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
+        return filtered + min(1.0, dt / cfg.block_filter_s) * (response - filtered)
+
     def _arm_lead(self, s_ref: float, rate_ref: float, s_a: float, dt: float) -> float:
         """How far the arm's own reference may lead its measured progress s_a now [m of s].
 
@@ -714,8 +721,7 @@ class PerceptiveController(Controller):
         cfg = self.config
         asked = max(rate_ref, cfg.gain_ee_per_s * max(s_ref - s_a, 0.0))
         achieved = self._ee_progress if math.isfinite(self._ee_progress) else asked
-        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
-        self._arm_response += min(1.0, dt / cfg.block_filter_s) * (response - self._arm_response)
+        self._arm_response = self._filtered_response(self._arm_response, asked, achieved, dt)
         return cfg.lead_arm_blocked_s + (cfg.lead_arm_s - cfg.lead_arm_blocked_s) * self._arm_response
 
     def _track_ee_progress(self, pose: pin.SE3, dt: float, arm_row: np.ndarray) -> None:
@@ -755,9 +761,7 @@ class PerceptiveController(Controller):
             asked = float(row[COL_SDOT])
             achieved = (estimate.s_a - self._s_a_prev) / dt if self._s_a_prev is not None else asked
         self._s_a_prev = estimate.s_a
-        response = 1.0 if asked < cfg.block_min_speed else min(1.0, max(0.0, achieved / asked))
-        alpha = min(1.0, dt / cfg.block_filter_s)
-        self._response += alpha * (response - self._response)
+        self._response = self._filtered_response(self._response, asked, achieved, dt)
         return cfg.lead_blocked_s + (cfg.lead_max_s - cfg.lead_blocked_s) * self._response
 
     def _governed(self, plan: Plan, sigma: float, progress: float, lead: float,

@@ -136,11 +136,9 @@ class PerceptiveReferenceNode(Node):
 
     def _join_news(self, plan) -> tuple:
         """What this node knows of the controller's word: the wait goes on while it changes."""
-        growing = None  # our copy of the plan, while it is short of what the controller holds
-        if self.resume is not None and same_plan(plan, self.resume[0]) and plan.s_end < self.resume[1]:
-            growing = len(plan)
-        elif self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
-            growing = len(plan)
+        # Our copy of the plan the controller holds, short of it (else we would be ready to join).
+        held = any(known is not None and same_plan(plan, known[0]) for known in (self.resume, self.controller_plan))
+        growing = len(plan) if held else None
         return (self.count_publishers(LAST_S_STAR_TOPIC), self.resume, self.controller_plan, growing)
 
     def on_joints(self, msg: JointState) -> None:
