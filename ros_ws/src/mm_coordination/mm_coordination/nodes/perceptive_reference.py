@@ -7,11 +7,14 @@ fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
 
 Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
 last s*. It resumes from the last s* the controller received (``mm/controller/last_s_star``, a
-latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``), waiting for it while news
-keeps coming (the controller discovered, its word, the plan's history) and ``resume_wait_s`` after
-the last news (mm_coordination/join_wait.py); without a live controller it recomputes s* from the
-measured EE over the whole plan. When the clock runs backwards (the
-stand-in restarted), the node starts over as at start-up and estimates along the new plan.
+latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``). Joining a plan under way,
+it waits for that word however long discovery takes: s* is the controller's input, so while no
+controller speaks nothing needs it, and a time limit only races discovery on a loaded machine (it
+gave up before the word came in stress runs). When the controller's word holds no s* for the plan
+(the controller restarted too), s* is recomputed from the measured EE over the whole plan. A plan
+that begins after the node's clock (no ``/clock`` received yet) waits for the clock. When the clock
+runs backwards (the stand-in restarted), the node starts over as at start-up and estimates along
+the new plan.
 """
 
 from __future__ import annotations
@@ -33,7 +36,6 @@ from mm_coordination.nodes.convert import MessageError, table_from_msg, table_ms
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.estimation import EstimationCycle
-from mm_coordination.join_wait import JoinWait
 from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
@@ -54,9 +56,6 @@ PARAMS = [
     ParamSpec("state_timeout_s", 0.2, "older measurements stop the estimate [s]", 0.01, 5.0),
     ParamSpec("window_ahead_s", 0.15, "search window ahead of the previous s [m]", 0.001, 10.0,
               read_only=True),
-    ParamSpec("resume_wait_s", 1.0, "joining a plan under way, wait this long after the last news of the "
-              "controller's last s* (the controller seen, its word, the plan's history) before recomputing "
-              "s* from the measured EE alone [s]", 0.0, 10.0, read_only=True),
 ]
 
 
@@ -88,7 +87,6 @@ class PerceptiveReferenceNode(Node):
         self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
         self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
         self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
-        self.join_wait = JoinWait(self.p["resume_wait_s"])
         self.estimation = EstimationCycle(self.model, EstimatorConfig(
             method=METHOD_TO_ESTIMATOR[self.p["method"]],
             characteristic_length_m=self.p["characteristic_length_m"],
@@ -133,13 +131,6 @@ class PerceptiveReferenceNode(Node):
         if self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
             return len(plan) >= self.controller_plan[1]
         return False
-
-    def _join_news(self, plan) -> tuple:
-        """What this node knows of the controller's word: the wait goes on while it changes."""
-        # Our copy of the plan the controller holds, short of it (else we would be ready to join).
-        held = any(known is not None and same_plan(plan, known[0]) for known in (self.resume, self.controller_plan))
-        growing = len(plan) if held else None
-        return (self.count_publishers(LAST_S_STAR_TOPIC), self.resume, self.controller_plan, growing)
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -186,12 +177,14 @@ class PerceptiveReferenceNode(Node):
             self.get_logger().warn("measurements are stale: s* not updated", throttle_duration_sec=2.0)
             return
         plan = self.receiver.plan
+        if plan_id(plan) > now:  # on sim time before the first /clock: now reads 0
+            self.last_reason = "waiting_for_clock"
+            return
         if not self.estimation.holds(plan):
-            # Joining a plan under way (a restart): wait for the controller's last s* and for the
+            # Joining a plan under way (a restart): wait for the controller's word and for the
             # whole plan (its history arrives in a burst, so its length says nothing yet; its age
-            # does) while news of them keeps coming. A fresh plan starts at s* = 0: nobody's word.
-            if (self._joining(plan, now) and not self._ready_to_join(plan)
-                    and self.join_wait.waiting(self._join_news(plan), now)):
+            # does). A fresh plan starts at s* = 0: nobody's word.
+            if self._joining(plan, now) and not self._ready_to_join(plan):
                 self.last_reason = "waiting_for_resume"
                 return
             self.estimation.begin(plan, self._initial_s(measurement))
