@@ -166,3 +166,22 @@ def test_existing_output_is_an_error_and_untouched(tmp_path: Path, python: str) 
                             env=ros_child_env(), capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "exists already" in result.stderr
     assert a_file.read_text() == "x"
+
+
+def test_a_middleware_teardown_that_hangs_does_not_keep_the_recorder(tmp_path: Path, python: str) -> None:
+    """The bag closed, a node teardown that never returns (as the middleware once did under load,
+    deaf to SIGINT and SIGTERM): the recorder says so and leaves with exit code 0 within its grace."""
+    from mm_bringup.recorder import SHUTDOWN_GRACE_S
+
+    out = tmp_path / "bag"
+    script = ("import time, rclpy, mm_bringup.recorder as r\n"
+              "rclpy.try_shutdown = lambda **kw: time.sleep(3600)\n"
+              f"raise SystemExit(r.main(['--out', {str(out)!r}, '--duration', '0.5', '/test/string']))\n")
+    start = time.monotonic()
+    done = subprocess.run([python, "-c", script], env=ros_child_env(), capture_output=True, text=True,
+                          timeout=60)
+    took = time.monotonic() - start
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "did not shut down" in done.stderr and "the bag was closed" in done.stderr
+    assert (out / "metadata.yaml").exists()
+    assert took < SHUTDOWN_GRACE_S + 30.0  # start-up, 0.5 s of recording, the grace

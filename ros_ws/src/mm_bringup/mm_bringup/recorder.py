@@ -17,7 +17,9 @@ it are honoured, e.g. the ``__node`` remapping).
   message's time is that of the newest ``/clock`` received before it. Chunks are zstd-compressed.
 - SIGINT and SIGTERM set a flag; the spin loop ends, pending messages are drained and the
   writer is closed normally (MCAP summary, footer, metadata.yaml). The rosbags ``with`` block
-  is not used, since rosbags aborts the bag when the block exits by an exception.
+  is not used, since rosbags aborts the bag when the block exits by an exception. The bag
+  closed, a node teardown that hangs in the middleware does not keep the recorder: after
+  ``SHUTDOWN_GRACE_S`` it says so and exits (0: the bag is complete).
 - SIGKILL: the MCAP chunk being filled is lost, nothing else. Chunks are closed and flushed to
   the OS every ``chunk_kib`` KiB (mcap's chunking) or ``flush_period_s`` seconds (mcap's
   ``Writer.flush``), whichever comes first;
@@ -29,9 +31,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import struct
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,6 +94,7 @@ GLOBAL_TOPICS: tuple[str, ...] = ("/diagnostics", "/rosout")
 #: The simulator's clock: on sim time, the source of every log time.
 CLOCK_TOPIC = "/clock"
 
+SHUTDOWN_GRACE_S = 5.0  # s: the node's teardown after the bag is closed, before the recorder leaves anyway
 #: Never recorded with ``--all`` (ROS infrastructure).
 EXCLUDED_WITH_ALL: tuple[str, ...] = ("/parameter_events",)
 
@@ -374,15 +379,41 @@ def record(config: RecorderConfig, ros_args: list[str] | None = None, node_name:
             executor.spin_once(timeout_sec=0.01)
         executor.remove_node(node)
     finally:
+        closed = False
         try:
             bag.close()
+            closed = True
         finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown(context=context)
+            watchdog = _leave_if_stuck(config, stats, closed)
+            try:
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown(context=context)
+            finally:
+                watchdog.cancel()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
     return stats
+
+
+def _leave_if_stuck(config: RecorderConfig, stats: dict[str, TopicStats], closed: bool) -> threading.Timer:
+    """A timer that ends the process if tearing the node down takes over ``SHUTDOWN_GRACE_S``.
+
+    The bag is closed by then. The teardown can hang inside the middleware (a stress run saw a
+    recorder deaf to SIGINT and SIGTERM for 40 s right after the graph's nodes went away), and a
+    recorder that cannot exit holds up whoever stopped it; so it says so, prints its summary and
+    leaves, with the exit code the bag deserves (0 complete, 2 not).
+    """
+    def leave() -> None:
+        print(_summary(config, stats), flush=True)
+        print(f"mm record: the ROS middleware did not shut down within {SHUTDOWN_GRACE_S:.0f} s; "
+              f"leaving anyway (the bag was {'closed' if closed else 'NOT closed'})", file=sys.stderr, flush=True)
+        os._exit(0 if closed else 2)
+
+    timer = threading.Timer(SHUTDOWN_GRACE_S, leave)
+    timer.daemon = True
+    timer.start()
+    return timer
 
 
 def _summary(config: RecorderConfig, stats: dict[str, TopicStats]) -> str:
