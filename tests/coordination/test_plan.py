@@ -230,3 +230,23 @@ def test_append_keeps_quaternions_continuous(model: WholeBodyModel) -> None:
     assert np.all(np.einsum("ij,ij->i", q[1:], q[:-1]) > 0.0)
     qa = gen.plan.rows[:, SL_QUAT_EE_A]
     assert np.all(np.einsum("ij,ij->i", qa[1:], qa[:-1]) > 0.0)
+
+
+def test_planned_joints_stay_inside_their_limits_and_the_base_takes_over(model: WholeBodyModel) -> None:
+    """An EE turned about its own axis for longer than the wrist's range: the planned joints stay
+    ``joint_margin_rad`` inside their limits, and the planned whole body still puts the EE where
+    the plan has it (the base and the other joints take over what the wrist cannot give)."""
+    gen = PlanGenerator(model)
+    axis = model.ee_pose_in_world(np.zeros(3), gen.plan.rows[0, SL_Q_ARM]).rotation[:, 2]
+    dt = 0.02
+    for k in range(int(12.0 / dt)):  # 0.5 rad/s for 12 s: 6 rad, the wrist has 2 x 3.14
+        gen.push(np.concatenate([np.zeros(3), 0.5 * min(k * dt, 1.0) * axis]), dt)
+        gen.set_progress(gen.plan.s_end)
+    rows = gen.plan.rows
+    margin = gen.config.joint_margin_rad
+    q = rows[:, SL_Q_ARM]
+    assert np.all(q >= model.arm_lower + margin - 1e-9) and np.all(q <= model.arm_upper - margin + 1e-9)
+    position_error = [np.linalg.norm(model.ee_pose_in_world(row[SL_BASE], row[SL_Q_ARM]).translation - row[SL_P_EE_W])
+                      for row in rows[::25]]
+    assert max(position_error) < 0.005  # m
+    assert gen.plan.s_end > 0.9 * 0.3 * 5.75  # the reference kept turning (L = 0.3 m per rad)

@@ -160,6 +160,25 @@ def test_arm_obstacle_stops_and_release_resumes(fresh) -> None:
     assert fresh.state().qd_arm_radps[3] == pytest.approx(-0.4, rel=0.05)
 
 
+@pytest.mark.parametrize("joint, speed", [(0, 0.4), (1, 0.4), (3, 0.4), (3, -0.4)],
+                         ids=["sideways", "along_the_ee_axis", "elbow_out", "elbow_in"])
+def test_arm_slab_goes_the_gap_from_the_robot(fresh, joint: int, speed: float) -> None:
+    """Whatever the EE's direction, the slab goes ``arm_gap_m`` from the robot's nearest link, and
+    an EE moving along its own axis meets it after travelling about the gap."""
+    qd = np.zeros(7)
+    qd[joint] = speed
+    fresh.set_arm_velocities(qd)
+    fresh.step(0.3)
+    fresh.block_arm(True)
+    gap = fresh.config.obstacles.arm_gap_m
+    assert fresh.obstacle_clearance_m("arm") == pytest.approx(gap, abs=2e-4)
+    if joint == 1:
+        p_placed = fresh.ee_position_in_world()[0]
+        fresh.step(0.3)
+        assert _ee_speed(fresh) < 0.01
+        assert np.linalg.norm(fresh.ee_position_in_world()[0] - p_placed) < gap + 0.005
+
+
 def test_arm_velocity_loop_time_constant(fresh) -> None:
     tau = fresh.config.arm.time_constant_s
     qd = np.zeros(7)

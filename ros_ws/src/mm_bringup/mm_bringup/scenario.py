@@ -64,6 +64,7 @@ PLAN_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "characteristic_length_m": (0.3, 0.01, 5.0),  # m
     "max_lead_s": (0.3, 0.01, 100.0),  # m of s
     "gain_per_s": (5.0, 0.1, 100.0),  # 1/s
+    "joint_margin_rad": (0.1, 0.0, 1.0),  # rad
     "status_period_s": (0.5, 0.05, 10.0),  # s (graph only)
     "limit_backlog": (True,),
 }
@@ -407,6 +408,7 @@ class Scenario:
             characteristic_length_m=float(self.plan_value("characteristic_length_m")),
             max_lead_s=float(self.plan_value("max_lead_s")),
             gain_per_s=float(self.plan_value("gain_per_s")),
+            joint_margin_rad=float(self.plan_value("joint_margin_rad")),
         )
 
     def planning_config(self, method: str) -> PlanningConfig:

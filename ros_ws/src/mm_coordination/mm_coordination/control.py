@@ -60,6 +60,7 @@ from mm_coordination.redundancy import (
     ResolverConfig,
     nullspace_gradient,
     sigma_min_exceeds,
+    solve_within,
     velocity_limits,
 )
 from mm_coordination.safety import condition_number
@@ -675,19 +676,12 @@ class PerceptiveController(Controller):
         and the task, less what they give, is resolved again over the other joints: they take over,
         instead of the limit guard clipping the command afterwards and the EE losing that motion.
         """
-        qdot = self._solve_arm_once(jacobian, twist, u0)
         if self._arm_bounds is None:
-            return qdot
-        low, high = self._arm_bounds
-        held = (qdot < low) | (qdot > high)
-        if not held.any() or held.all():
-            return qdot
-        self._held = tuple(int(i) for i in np.flatnonzero(held))
-        fixed = np.clip(qdot, low, high)
-        free = ~held
-        rest = twist - jacobian[:, held] @ fixed[held]
-        fixed[free] = self._solve_arm_once(jacobian[:, free], rest, u0[free])
-        return fixed
+            return self._solve_arm_once(jacobian, twist, u0)
+        qdot, held = solve_within(self._solve_arm_once, jacobian, twist, u0, *self._arm_bounds)
+        if held.any() and not held.all():
+            self._held = tuple(int(i) for i in np.flatnonzero(held))
+        return qdot
 
     def _solve_arm_once(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         cfg = self.config.arm_resolver

@@ -43,6 +43,7 @@ from mm_coordination.redundancy import (
     ResolverConfig,
     joint_limit_gradient,
     saturate_whole_body,
+    solve_within,
     velocity_limits,
 )
 
@@ -430,6 +431,8 @@ class PushResult(NamedTuple):
     scale: float
 
 
+JOINT_LIMIT_PASSES = 3  # hold-and-resolve passes of a push (each may hold more joints at their limits)
+
 @dataclass(frozen=True)
 class PlanConfig:
     """Configuration of :class:`PlanGenerator`.
@@ -443,6 +446,9 @@ class PlanConfig:
         resolver: Redundancy resolution of the ideal whole-body controller (eq. 11/13).
         nullspace_every: Recompute the null-space gradient every this many pushes (the
             manipulability gradient is the costly part; it varies slowly).
+        joint_margin_rad: Planned arm joints stay this far inside their limits, more than the
+            controller's joint-limit guard keeps (0.05 rad, approached with braking), so that the
+            robot can follow the plan; the base and the other joints take over the rest [rad].
         capacity: Initial plan capacity [samples].
     """
 
@@ -454,6 +460,7 @@ class PlanConfig:
         default_factory=lambda: ResolverConfig(method="dls", manipulability_gain=10.0, joint_limit_gain=0.2)
     )
     nullspace_every: int = 10
+    joint_margin_rad: float = 0.1
     capacity: int = 4096
 
     def __post_init__(self) -> None:
@@ -461,6 +468,8 @@ class PlanConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not (math.isfinite(self.joint_margin_rad) and self.joint_margin_rad >= 0.0):
+            raise ValueError(f"joint_margin_rad must be finite and >= 0, got {self.joint_margin_rad}")
         if self.nullspace_every < 1:
             raise ValueError(f"nullspace_every must be >= 1, got {self.nullspace_every}")
         if self.capacity < 2:
@@ -540,6 +549,8 @@ class PlanGenerator:
         self.plan = Plan(self.config.capacity)
         self._resolver = RedundancyResolver(self.config.resolver)
         self._limits = velocity_limits(model)
+        self._room_low = np.full(model.n_u, -np.inf)  # joint-range bounds of one push (_joint_room)
+        self._room_high = np.full(model.n_u, np.inf)
         self._base = np.zeros(3) if base_pose is None else np.asarray(base_pose, dtype=float).copy()
         self._q = (
             np.asarray(model.params.arm_home, dtype=float).copy()
@@ -658,7 +669,12 @@ class PlanGenerator:
         # reference (it advances by scale * twist), so the plan stays feasible for the ideal robot.
         error *= cfg.gain_per_s
         error += twist
-        u = self._resolver.solve(kin.jacobian_m, error, self._u0)
+        # Joints the resolution would drive into their limits are held there, and the base and the
+        # other joints take over their part of the task: a plan that clipped them instead had the
+        # arm ride a limit the robot cannot reach (its guards stop short of it) while the planned
+        # base never moved to make up for it, and the perceptive laws waited there for good.
+        u, _ = solve_within(self._resolver.solve, kin.jacobian_m, error, self._u0, *self._joint_room(dt),
+                            passes=JOINT_LIMIT_PASSES)
         u, scale = saturate_whole_body(model, u, self._limits)
         scale = min(1.0, max(scale, 0.0))
         applied = scale * twist
@@ -688,6 +704,15 @@ class PlanGenerator:
         self._s += ds
         self._append((v, omega), qdot, ds / dt, applied)
         return PushResult(True, True, self.backlog_s, "ok", scale)
+
+    def _joint_room(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity bounds of the whole body over ``dt`` [s]: the base is free; an arm joint may
+        move toward a limit until ``joint_margin_rad`` before it, and always away from it."""
+        model, margin = self.model, self.config.joint_margin_rad
+        low, high = self._room_low, self._room_high
+        np.minimum((model.arm_lower + margin - self._q) / dt, 0.0, out=low[2:])
+        np.maximum((model.arm_upper - margin - self._q) / dt, 0.0, out=high[2:])
+        return low, high
 
     def _nullspace_term(self, jacobian_arm: np.ndarray) -> np.ndarray:
         """``nullspace_gradient`` of the current joints, from the arm Jacobian already computed.

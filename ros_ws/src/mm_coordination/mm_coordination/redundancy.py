@@ -21,6 +21,7 @@ when no damping applies, and then ``u = J^T (J J^T)^-1 (r_dot - J u0) + u0`` is 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import math
@@ -37,6 +38,7 @@ __all__ = [
     "joint_limit_gradient",
     "nullspace_gradient",
     "saturate_common",
+    "solve_within",
     "saturate_whole_body",
     "sigma_min_exceeds",
     "velocity_limits",
@@ -237,6 +239,41 @@ def nullspace_gradient(model: WholeBodyModel, q_arm: np.ndarray, config: Resolve
     if config.joint_limit_gain > 0.0:
         u0[2:] += config.joint_limit_gain * joint_limit_gradient(model, q_arm)
     return u0
+
+
+def solve_within(solve: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], jacobian: np.ndarray,
+                 twist: np.ndarray, u0: np.ndarray, low: np.ndarray, high: np.ndarray,
+                 passes: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Resolve ``twist`` over the columns of ``jacobian`` within per-column bounds [low, high].
+
+    Columns the resolution drives past a bound (a joint at its limit) are held at the bound, and
+    the task, less what they give, is resolved again over the others: they take over, instead of
+    a clip afterwards losing that motion. Each of ``passes`` may hold more columns.
+
+    Args:
+        solve: ``solve(jacobian, twist, u0)`` of a resolver (any column subset).
+        jacobian: (m, n) task Jacobian.
+        twist: (m,) task velocity.
+        u0: (n,) secondary velocity.
+        low, high: (n,) velocity bounds (``-inf`` / ``inf`` for none).
+        passes: How many times to hold and resolve again.
+
+    Returns:
+        (u, held): the velocities, and the (n,) mask of the columns held at a bound.
+    """
+    u = solve(jacobian, twist, u0)
+    held = np.zeros(u.shape[0], dtype=bool)
+    for _ in range(passes):
+        over = ~held & ((u < low) | (u > high))
+        if not over.any():
+            break
+        held |= over
+        if held.all():  # nothing left to take over: the caller's guard clips
+            break
+        u = np.where(held, np.clip(u, low, high), u)
+        free = ~held
+        u[free] = solve(jacobian[:, free], twist - jacobian[:, held] @ u[held], u0[free])
+    return u, held
 
 
 def saturate_common(u: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, float]:

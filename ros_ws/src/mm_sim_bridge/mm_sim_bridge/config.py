@@ -148,8 +148,8 @@ class ObstacleConfig:
     Attributes:
         base_gap_m: Free distance between the base's front-most point and the wall [m].
         base_wall_size_m: Wall (thickness along heading, width, height) [m].
-        arm_gap_m: Free distance between the end effector's collision surface and the slab [m].
-        arm_clearance_m: Radius of the end effector's collision geometry around ee_link [m].
+        arm_gap_m: Free distance between the robot's nearest link (the end effector's collision
+            surface) and the slab when it is placed [m].
         arm_slab_size_m: Slab (side, side, thickness along the motion direction) [m].
         arm_slab_friction: Friction coefficient of the slab's surface [-] (a rubber-padded
             fixture; high enough that the end effector cannot slide off it sideways).
@@ -160,7 +160,6 @@ class ObstacleConfig:
     base_gap_m: float = 0.03
     base_wall_size_m: tuple[float, float, float] = (0.1, 1.4, 0.4)
     arm_gap_m: float = 0.01
-    arm_clearance_m: float = 0.045
     arm_slab_size_m: tuple[float, float, float] = (0.5, 0.5, 0.02)
     arm_slab_friction: float = 0.8
     arm_min_speed_mps: float = 0.01

@@ -183,6 +183,10 @@ class ObstacleBodies:
         """Name -> (half extents [m], centre in world [m], quaternion x, y, z, w): what to draw."""
         return dict(self._boxes)
 
+    def body(self, name: str) -> int:
+        """The PyBullet body id of the named obstacle (KeyError when it is not placed)."""
+        return self._bodies[name]
+
     def remove(self, name: str) -> None:
         """Remove the named obstacle if present."""
         body = self._bodies.pop(name, None)

@@ -47,6 +47,8 @@ from mm_sim_bridge.config import SimConfig
 from mm_sim_bridge.events import Event, EventSchedule, ObstacleBodies, quaternion_z_to
 from mm_sim_bridge.odometry import WheelOdometry
 
+_CLEARANCE_SEARCH_M = 0.5  # how far from an obstacle its clearance looks for the robot [m]
+
 
 def simulation_urdf_text(urdf_path: Path, wheel_joints: Sequence[str], wheel_radius_m: float) -> str:
     """The robot URDF with each wheel's collision geometry replaced by a sphere.
@@ -468,21 +470,32 @@ class PyBulletBackend(Backend):
             raise ValueError(f"arm obstacle direction must be non-zero, got {d}")
         d = d / norm
         size = np.array(cfg.arm_slab_size_m)
-        centre = p_ee + d * (cfg.arm_clearance_m + cfg.arm_gap_m + 0.5 * size[2])
+        centre = p_ee + d * (cfg.arm_gap_m + 0.5 * size[2])
         orn = quaternion_z_to(d)
         body = self.obstacles.place("arm", 0.5 * size, centre, orn, friction=cfg.arm_slab_friction)
-        # A slab across the EE's path can cut through the forearm behind it; an overlapping
-        # body is pushed out by the contact solver with a violent impulse. Move the slab on
-        # along d until every robot link is at least the gap away from it.
-        cid = self.client_id
+        # Move the slab along d until the robot's nearest link is the gap away from it: out of
+        # the EE (or of the forearm behind it, which a slab across the EE's path can cut through:
+        # an overlapping body is pushed out by the contact solver with a violent impulse), or in
+        # towards it. The EE's collision shape is a 3 cm disc, no sphere: no fixed clearance puts
+        # the slab at the gap in every direction, and the arm would meet it later than the
+        # scenario says.
         for _ in range(50):
-            points = pb.getClosestPoints(body, self.robot_id, distance=cfg.arm_gap_m,
-                                         physicsClientId=cid)
-            if not points:
+            shift = self.obstacle_clearance_m("arm") - cfg.arm_gap_m
+            if abs(shift) < 1e-4:
                 break
-            shift = cfg.arm_gap_m - min(point[8] for point in points) + 1e-3
-            centre = centre + d * shift
-            pb.resetBasePositionAndOrientation(body, centre.tolist(), orn, physicsClientId=cid)
+            centre = centre - d * shift
+            pb.resetBasePositionAndOrientation(body, centre.tolist(), orn, physicsClientId=self.client_id)
+
+    def obstacle_clearance_m(self, name: str) -> float:
+        """Distance between the named obstacle and the robot's nearest link [m]; negative when they
+        overlap, ``_CLEARANCE_SEARCH_M`` when nothing of the robot is that close.
+
+        Raises:
+            KeyError: no obstacle of that name is placed.
+        """
+        points = pb.getClosestPoints(self.obstacles.body(name), self.robot_id, distance=_CLEARANCE_SEARCH_M,
+                                     physicsClientId=self.client_id)
+        return min(point[8] for point in points) if points else _CLEARANCE_SEARCH_M
 
     # ------------------------------------------------------------------ lifetime
     def _check_open(self) -> None:

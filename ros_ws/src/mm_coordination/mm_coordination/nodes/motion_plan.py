@@ -51,6 +51,9 @@ PARAMS = [
               0.01, 100.0, read_only=True),
     ParamSpec("gain_per_s", 5.0, "closed-loop gain of the ideal plan controller [1/s]", 0.1, 100.0,
               read_only=True),
+    ParamSpec("joint_margin_rad", 0.1, "planned arm joints stay this far inside their limits (beyond the "
+              "controller's joint-limit margin, so the robot can follow); the base and the other joints "
+              "take over [rad]", 0.0, 1.0, read_only=True),
     ParamSpec("status_period_s", 0.5, "status publication period [s]", 0.05, 10.0),
     ParamSpec("limit_backlog", True, "bound the plan's lead over s* (false for the time-indexed "
               "traditional method, which does not wait)", read_only=True),
@@ -70,6 +73,7 @@ class MotionPlanNode(Node):
                 characteristic_length_m=self.p["characteristic_length_m"],
                 max_lead_s=self.p["max_lead_s"],
                 gain_per_s=self.p["gain_per_s"],
+                joint_margin_rad=self.p["joint_margin_rad"],
             ),
             twist_timeout_s=self.p["twist_timeout_s"],
             operator_timeout_s=self.p["operator_timeout_s"],
