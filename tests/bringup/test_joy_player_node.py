@@ -53,10 +53,15 @@ def test_player_follows_sim_time_and_stops_at_the_end(python: str, ros_node) -> 
             publish_clock()
             ros_node.spin(0.01)
         wall_start = time.monotonic()
-        for _ in range(300):  # 3 s of sim time at ~5 x real time
+        for _ in range(300):  # 3 s of sim time, ~5 x real time where the player keeps up
             sim_ns += step_ns
             publish_clock()
             ros_node.spin(0.002)
+            if received:  # held while the player lags its 50 Hz since its first message (a loaded
+                # machine: a sim time that ran on without it once left 56 messages instead of ~101)
+                first = received[0].header.stamp.sec + received[0].header.stamp.nanosec * 1e-9
+                due = min(100, int((sim_ns * 1e-9 - first) / 0.02 + 1e-6))
+                wait_for(lambda due=due: len(received) >= due, timeout=1.0, spin=ros_node.spin)
         wall_s = time.monotonic() - wall_start
         for _ in range(50):  # drain, sim time frozen
             ros_node.spin(0.02)

@@ -83,3 +83,34 @@ def test_a_lone_message_before_the_stream_is_no_restart() -> None:
     state.on_odom(_odom(0.0), 0.0)
     _stream(state, 0.0, 3.0)
     assert state.odom_restarts == 0
+
+
+def test_the_silence_is_measured_between_receive_times_not_callbacks() -> None:
+    """Behind a backlog, the callbacks of the silence's last message and of the driver's first new
+    one run 10 ms apart; they were received 1.5 s apart: an odometry restart, not a jump."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    for k in range(10):
+        state.on_odom(_odom(1.2), 5.0 + 0.01 * k, received_s=3.5 + 0.01 * k)
+    state.on_odom(_odom(0.0), 5.1, received_s=5.09)
+    assert state.odom_restarts == 1 and state.base_pose[0] == 0.0
+    assert state.t_frame_start == pytest.approx(3.59)  # the frame began at the silence, as received
+
+
+def test_received_on_clock_is_now_less_the_wall_time_since_the_message_arrived() -> None:
+    import time
+
+    import rclpy
+
+    from mm_coordination.nodes.lifecycle import received_on_clock
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("received_on_clock_test", context=context)
+        now = node.get_clock().now().nanoseconds * 1e-9
+        received = received_on_clock(node, {"received_timestamp": int((time.time() - 0.4) * 1e9)})
+        assert now - 0.45 < received < now - 0.35
+        assert received_on_clock(node, {}) >= now  # no receive time: now
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

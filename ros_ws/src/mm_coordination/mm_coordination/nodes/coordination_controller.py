@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,7 +43,7 @@ from std_msgs.msg import Float64MultiArray
 from mm_coordination.control import CONTROL_METHODS, Command, ControllerConfig
 from mm_coordination.cycle import ControlCycle, ControlCycleConfig, GuardConfig
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, received_on_clock, spin_node
 from mm_coordination.nodes.convert import (
     MessageError,
     joint_velocity_msg,
@@ -244,9 +245,9 @@ class CoordinationControllerNode(Node):
         if self.p["trigger"] == "state":
             self.cycle_once()
 
-    def on_odom(self, msg: Odometry) -> None:
+    def on_odom(self, msg: Odometry, info: Any) -> None:
         try:
-            self.state.on_odom(msg, self.now_s())
+            self.state.on_odom(msg, self.now_s(), received_on_clock(self, info))
         except MessageError as error:
             self._input_error(f"rejected: {error}")
 

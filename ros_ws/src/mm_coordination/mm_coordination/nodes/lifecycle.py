@@ -1,10 +1,12 @@
-"""What every node shares: the ``main()`` body (init, spin, clean shutdown on Ctrl-C or SIGTERM)
-and the reaction to its clock running backwards (the robot's stand-in restarted)."""
+"""What every node shares: the ``main()`` body (init, spin, clean shutdown on Ctrl-C or SIGTERM),
+the reaction to its clock running backwards (the robot's stand-in restarted), and when a message
+was received."""
 
 from __future__ import annotations
 
 import sys
-from typing import Callable, TypeVar
+import time
+from typing import Any, Callable, TypeVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -17,6 +19,25 @@ N = TypeVar("N", bound=Node)
 
 # Sim time only runs backwards when its source restarted (the stand-in's /clock starts at 0 again).
 BACKWARD_JUMP = Duration(nanoseconds=-1_000_000)  # 1 ms
+
+
+def received_on_clock(node: Node, info: Any) -> float:
+    """When DDS received a message, on the node's clock [s]: now less the wall time since then.
+
+    ``info`` is the message info rclpy passes a two-argument callback (``received_timestamp``,
+    system time [ns]). A callback can run long after its message arrived, behind a backlog on a
+    loaded machine; what the message tells about time (a silence before it) is read here. On sim
+    time the wall age is taken as sim age (exact at a real-time factor of 1). Without a receive
+    time (an rmw that gives none): now.
+    """
+    now = node.get_clock().now().nanoseconds * 1e-9
+    try:
+        received_ns = int(info["received_timestamp"])
+    except (KeyError, TypeError, ValueError):
+        return now
+    if received_ns <= 0:
+        return now
+    return now - max(0.0, time.time() - received_ns * 1e-9)
 
 
 def on_time_reset(node: Node, start_over: Callable[[], None]) -> JumpHandle:

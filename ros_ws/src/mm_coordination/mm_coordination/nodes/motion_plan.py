@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -28,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, received_on_clock, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
@@ -115,10 +116,10 @@ class MotionPlanNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def on_odom(self, msg: Odometry) -> None:
+    def on_odom(self, msg: Odometry, info: Any) -> None:
         restarts = self.state.odom_restarts
         try:
-            self.state.on_odom(msg, self.now_s())
+            self.state.on_odom(msg, self.now_s(), received_on_clock(self, info))
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
         if self.state.odom_restarts != restarts:  # the old plan lies in the old odometry frame

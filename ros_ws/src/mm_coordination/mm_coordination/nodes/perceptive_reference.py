@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -31,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
+from mm_coordination.nodes.lifecycle import on_time_reset, received_on_clock, spin_node
 from mm_coordination.nodes.convert import MessageError, table_from_msg, table_msg
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
@@ -138,9 +139,9 @@ class PerceptiveReferenceNode(Node):
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 
-    def on_odom(self, msg: Odometry) -> None:
+    def on_odom(self, msg: Odometry, info: Any) -> None:
         try:
-            self.state.on_odom(msg, self.now_s())
+            self.state.on_odom(msg, self.now_s(), received_on_clock(self, info))
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 

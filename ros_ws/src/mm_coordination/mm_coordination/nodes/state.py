@@ -82,14 +82,18 @@ class MeasuredState:
         self.t_joints = now_s
         self.stamp_joints = stamp_to_s(msg.header.stamp)
 
-    def on_odom(self, msg: Odometry, now_s: float) -> None:
+    def on_odom(self, msg: Odometry, now_s: float, received_s: float | None = None) -> None:
         """Raises MessageError on bad values or a jump (the state keeps its previous value).
 
         The first pose after a silence of ``odom_restart_gap_s`` that ended a stream is an odometry
         restart (taken, counted: the plans held lie in the old frame); a jumped stream without a
-        silence stays rejected, however long it lasts."""
-        previous_seen, self._t_odom_seen = self._t_odom_seen, now_s
-        after_silence = now_s - previous_seen >= self.odom_restart_gap_s
+        silence stays rejected, however long it lasts. The silence is measured between the times
+        the messages were received (``received_s``, on the node's clock; default ``now_s``): behind
+        a backlog on a loaded machine the callbacks of a silence's last message and of the next
+        one run close together, and a restart read as a jump left the controller without a base."""
+        seen = now_s if received_s is None else received_s
+        previous_seen, self._t_odom_seen = self._t_odom_seen, seen
+        after_silence = seen - previous_seen >= self.odom_restart_gap_s
         restarted = after_silence and self._odom_streak >= self.STREAM_MIN_MESSAGES
         self._odom_streak = 1 if after_silence else self._odom_streak + 1
         pose, twist = base_from_odom(msg)
