@@ -57,7 +57,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
-from mm_coordination.plan import Plan, plan_id
+from mm_coordination.plan import Plan, plan_id, same_plan
 from mm_coordination.safety import warn_discovery
 from mm_coordination.supervisor import FAULTS
 
@@ -181,6 +181,11 @@ class CoordinationControllerNode(Node):
         self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
         self.estimate: Estimate | None = None
         self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
+        # The last s* received for the plan held when it came (plan_t0, s*): the resume point a
+        # restarted perceptive_reference reads. An estimate of another plan does not replace it: a
+        # restarted estimator replays the plan history, old plans first, and once erased the word
+        # about the plan under way with an s* of one of them (it then recomputed s* from the EE).
+        self.word: tuple[float, float] = (math.nan, math.nan)
 
     @property
     def last(self) -> Command | None:
@@ -235,6 +240,8 @@ class CoordinationControllerNode(Node):
             t=row["stamp"], cost_b=0.0, cost_a=0.0,
         )
         self.estimate_plan = row["plan_t0"]
+        if len(self.receiver.plan) and same_plan(self.receiver.plan, self.estimate_plan):
+            self.word = (self.estimate_plan, self.estimate.s_star)
 
     def on_joints(self, msg: JointState) -> None:
         try:
@@ -344,9 +351,9 @@ class CoordinationControllerNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(msg)
-        s_star = float(self.estimate.s_star) if self.estimate is not None else math.nan
+        word_plan, word_s_star = self.word
         self.last_s_star_pub.publish(table_msg(LAST_S_STAR_FIELDS, np.array([[
-            self.now_s(), s_star, float(self.estimate_plan), float(plan_id(self.receiver.plan)),
+            self.now_s(), float(word_s_star), float(word_plan), float(plan_id(self.receiver.plan)),
             float(len(self.receiver.plan))]])))
 
 
