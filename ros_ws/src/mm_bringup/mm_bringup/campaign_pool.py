@@ -121,7 +121,8 @@ def run_pool(function: Callable[[Any], Any], tasks: Sequence[PoolTask], jobs: in
                 if slot.conn in ready:
                     try:
                         result = slot.conn.recv()
-                    except (EOFError, OSError):
+                    except (EOFError, OSError):  # the pipe closes before the exit code is known
+                        slot.process.join(timeout=1.0)
                         result = ("crashed", f"worker process died (exit code {slot.process.exitcode})")
                 elif slot.process.sentinel in ready or not slot.process.is_alive():
                     slot.process.join(timeout=1.0)
