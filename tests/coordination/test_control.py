@@ -137,6 +137,7 @@ def test_compensated_arm_cancels_measured_base_motion(model: WholeBodyModel, pla
     i = 150
     t = float(plan.rows[i, COL_T])
     meas = measurement_at(plan, i, offset=0.01)
+    ctrl.sent(np.concatenate((model.base_to_wheels(2.0 * meas.base_velocity), np.zeros(7))))  # it lags its command
     s = float(plan.s[i])
     cmd = ctrl.step(plan, meas, estimate(s, t), t, 0.01)
     point = plan.at(cmd.s_ref)
@@ -149,6 +150,26 @@ def test_compensated_arm_cancels_measured_base_motion(model: WholeBodyModel, pla
     desired = point.twist_ee_in_world * scale + cfg.gain_ee_per_s * error
     achieved = model.jacobian_base_adm(meas.base_pose, meas.q_arm) @ meas.base_velocity + model.jacobian_arm_world(meas.base_pose, meas.q_arm) @ cmd.qdot_arm
     np.testing.assert_allclose(achieved, desired, atol=1e-9)
+
+
+@pytest.mark.parametrize("told, previous, measured, own", [
+    ((0.2, 0.4), (0.0, 0.0), (0.1, 0.3), (0.1, 0.3)),  # lagging its command: all its own
+    ((0.2, 0.4), (0.0, 0.0), (0.5, 0.9), (0.2, 0.4)),  # outrunning it: pushed beyond it
+    ((0.2, 0.4), (0.0, 0.0), (-0.3, -0.9), (0.0, 0.0)),  # against it: pushed (the arm pinned)
+    ((0.1, 0.0), (0.4, 0.3), (0.35, 0.2), (0.35, 0.2)),  # coasting down from where it was
+    ((-0.1, -0.2), (0.3, 0.2), (0.25, 0.1), (0.25, 0.1)),  # a reversal it has not followed yet
+    ((0.1, 0.0), (0.3, 0.2), (0.45, 0.3), (0.3, 0.2)),  # speeding up again, past its command
+])
+def test_the_arm_feeds_forward_only_the_base_motion_its_commands_explain(
+        model: WholeBodyModel, told: tuple[float, float], previous: tuple[float, float],
+        measured: tuple[float, float], own: tuple[float, float]) -> None:
+    """Motion beyond or against the command is imposed on the base (by the arm, pinned by an
+    obstacle): compensated, it would close a loop of gain one through the obstacle."""
+    ctrl = PerceptiveController(model, ControllerConfig(), compensate=True)
+    ctrl.sent(np.concatenate((model.base_to_wheels(np.array(previous)), np.zeros(7))))
+    ctrl._own_base_motion(np.array(previous))  # last cycle: the base did as it was told
+    ctrl.sent(np.concatenate((model.base_to_wheels(np.array(told)), np.zeros(7))))
+    np.testing.assert_allclose(ctrl._own_base_motion(np.array(measured)), own, atol=1e-12)
 
 
 def test_governor_holds_within_lead_and_resumes(model: WholeBodyModel, plan: Plan) -> None:

@@ -114,3 +114,16 @@ def test_received_on_clock_is_now_less_the_wall_time_since_the_message_arrived()
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize("info, expected", [
+    ({"received_timestamp": 1_700_000_000_123_456_789}, 1_700_000_000_123_456_789),
+    ({"received_timestamp": 0}, None),  # an rmw that leaves it unset
+    ({}, None),
+    (None, None),
+    ({"received_timestamp": "garbage"}, None),
+])
+def test_received_wall_ns_reads_the_receive_time_or_says_there_is_none(info: object, expected: int | None) -> None:
+    from mm_coordination.nodes.lifecycle import received_wall_ns
+
+    assert received_wall_ns(info) == expected

@@ -211,11 +211,6 @@ def import_message_class(msgtype: str) -> type:
         raise BagError(f"message type {msgtype} is not installed: {error}") from error
 
 
-def _received_ns(info: dict[str, Any]) -> int:
-    """When DDS received a message [ns, wall], from rclpy's message info (now, where it gives none)."""
-    return int(info.get("received_timestamp") or 0) or time.time_ns()
-
-
 def _clock_from_cdr(data: bytes) -> tuple[int, int]:
     """(sec, nanosec) of a serialized ``rosgraph_msgs/msg/Clock`` (CDR, either byte order)."""
     if len(data) < 12:
@@ -228,6 +223,13 @@ def _clock_from_cdr(data: bytes) -> tuple[int, int]:
 def attach_recording(config: RecorderConfig, bag: McapBagWriter, node: Any) -> dict[str, "TopicStats"]:
     """Attach discovery and recording to an rclpy node; returns the stats table."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from mm_coordination.nodes.lifecycle import received_wall_ns
+
+    def receive_time(info: dict[str, Any]) -> int:
+        """When DDS received a message [ns, wall] (now, where the rmw gives no receive time)."""
+        received = received_wall_ns(info)
+        return received if received is not None else time.time_ns()
 
     stats: dict[str, TopicStats] = {}
     warned: set[str] = set()
@@ -251,7 +253,7 @@ def attach_recording(config: RecorderConfig, bag: McapBagWriter, node: Any) -> d
 
     def stamp(info: dict[str, Any]) -> int:
         """The log time of a message DDS received at ``info['received_timestamp']`` (wall)."""
-        received = _received_ns(info)
+        received = receive_time(info)
         if not config.use_sim_time:
             return received
         if clock_source:
@@ -294,7 +296,7 @@ def attach_recording(config: RecorderConfig, bag: McapBagWriter, node: Any) -> d
             entry.received += 1
             if is_clock:  # the sim time from its receive time on (Clock's CDR: 4 header bytes, sec, nanosec)
                 sec, nanosec = _clock_from_cdr(data)
-                sim_time.add(_received_ns(info), sec * 1_000_000_000 + nanosec)
+                sim_time.add(receive_time(info), sec * 1_000_000_000 + nanosec)
             if connection is None:
                 return
             try:

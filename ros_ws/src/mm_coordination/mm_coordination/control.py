@@ -630,6 +630,7 @@ class PerceptiveController(Controller):
         self._ee_progress = math.nan  # the measured EE's motion along it [m of s per s]
         self._arm_response = 1.0  # the arm's responsiveness to its own reference, filtered
         self._arm_guarded = False
+        self._own_base = np.zeros(2)  # the base's own (v, omega) of the last cycle (_own_base_motion)
 
     def arm_guarded(self, guarded: bool) -> None:
         """The singularity guard slowed or halted the arm in the last cycle (it runs after the law).
@@ -667,6 +668,24 @@ class PerceptiveController(Controller):
     def s_ref(self) -> float | None:
         """The governed reference [m of s] (None before the first valid step)."""
         return self._s_ref
+
+    def _own_base_motion(self, measured: np.ndarray) -> np.ndarray:
+        """The part of the base's measured (v, omega) that its own commands explain.
+
+        A base lags its command, is held short of it, or coasts down from where it was toward it;
+        it does not outrun it or move against it by itself. Each component is kept between zero,
+        the command the wheels last got, and the base's own motion of the last cycle; motion
+        outside that range is imposed on the base, by the arm when an obstacle pins the arm. Fed
+        forward, that would make the arm compensate the motion it causes (a closed chain through
+        the obstacle at a loop gain of one, which spins the base round). The arm's pose feedback
+        still absorbs every pose error, whatever moved the base.
+        """
+        v_cmd, omega_cmd = self._base_twist(float(self._u_prev[0]), float(self._u_prev[1]))
+        own = self._own_base
+        for k, (value, cmd) in enumerate(((float(measured[0]), v_cmd), (float(measured[1]), omega_cmd))):
+            prev = float(own[k])
+            own[k] = min(max(value, min(0.0, cmd, prev)), max(0.0, cmd, prev))
+        return own
 
     def _solve_arm(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         """The arm's joint rates for ``twist``, within the joint bounds the cycle set (see
@@ -879,7 +898,7 @@ class PerceptiveController(Controller):
             err = self._pose_error(arm_point, pose.translation, pose.rotation)
             err *= k_a
             twist += err
-            twist -= jac[:, 0:3:2] @ measurement.base_velocity
+            twist -= jac[:, 0:3:2] @ self._own_base_motion(measurement.base_velocity)
             u[2:] = self._solve_arm(jac_arm, twist, u0)
         else:
             theta = float(base_pose[2])

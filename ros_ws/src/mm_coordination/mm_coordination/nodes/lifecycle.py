@@ -21,21 +21,26 @@ N = TypeVar("N", bound=Node)
 BACKWARD_JUMP = Duration(nanoseconds=-1_000_000)  # 1 ms
 
 
-def received_on_clock(node: Node, info: Any) -> float:
-    """When DDS received a message, on the node's clock [s]: now less the wall time since then.
-
-    ``info`` is the message info rclpy passes a two-argument callback (``received_timestamp``,
-    system time [ns]). A callback can run long after its message arrived, behind a backlog on a
-    loaded machine; what the message tells about time (a silence before it) is read here. On sim
-    time the wall age is taken as sim age (exact at a real-time factor of 1). Without a receive
-    time (an rmw that gives none): now.
-    """
-    now = node.get_clock().now().nanoseconds * 1e-9
+def received_wall_ns(info: Any) -> int | None:
+    """When DDS received a message [ns, system time], from the message info rclpy passes a
+    two-argument callback (``received_timestamp``); None where the rmw gives none."""
     try:
         received_ns = int(info["received_timestamp"])
     except (KeyError, TypeError, ValueError):
-        return now
-    if received_ns <= 0:
+        return None
+    return received_ns if received_ns > 0 else None
+
+
+def received_on_clock(node: Node, info: Any) -> float:
+    """When DDS received a message, on the node's clock [s]: now less the wall time since then.
+
+    A callback can run long after its message arrived, behind a backlog on a loaded machine; what
+    the message tells about time (a silence before it) is read here. On sim time the wall age is
+    taken as sim age (exact at a real-time factor of 1). Without a receive time: now.
+    """
+    now = node.get_clock().now().nanoseconds * 1e-9
+    received_ns = received_wall_ns(info)
+    if received_ns is None:
         return now
     return now - max(0.0, time.time() - received_ns * 1e-9)
 
