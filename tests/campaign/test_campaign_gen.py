@@ -15,10 +15,11 @@ from mm_bringup.campaign_gen import (
     LONG_BLOCK_S,
     STREAM_KINDS,
     GeneratorConfig,
+    blocked_time_s,
     draw_scenarios,
     dump_scenario_yaml,
 )
-from mm_bringup.joy_profiles import AXIS_RANGE
+from mm_bringup.joy_profiles import AXIS_RANGE, make_profile
 from mm_bringup.scenario import Scenario
 
 
@@ -126,7 +127,32 @@ def test_many_seeds_draw_without_failing(motion: tuple[float, float]) -> None:
     config = GeneratorConfig(motion_s=motion)
     for seed in range(15):
         for d in draw_scenarios(seed, 16, config):
-            assert d.mapping["scenario"]["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0
+            sc = d.mapping["scenario"]
+            assert sc["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0 + blocked_time_s(sc["events"])
+
+
+def test_blocked_time_is_the_union_of_the_block_intervals() -> None:
+    events = [{"time_s": 2.0, "action": "block_arm"}, {"time_s": 3.0, "action": "block_base"},
+              {"time_s": 4.0, "action": "unblock_arm"}, {"time_s": 5.5, "action": "unblock_base"},
+              {"time_s": 7.0, "action": "yaw_bias"}, {"time_s": 8.0, "action": "block_base"},
+              {"time_s": 9.0, "action": "unblock_base"}]
+    assert blocked_time_s(events) == pytest.approx(3.5 + 1.0)
+    assert blocked_time_s([]) == 0.0
+
+
+def test_a_scenario_runs_its_blocked_time_longer() -> None:
+    """The completion target allows the blocked time; a run cut before it could not meet it."""
+    config = GeneratorConfig()
+    seen = 0
+    for d in draw_scenarios(11, 40, config):
+        sc = d.mapping["scenario"]
+        blocked = blocked_time_s(sc["events"])
+        if blocked > 0.0:
+            seen += 1
+            teleop = sc["teleop"]
+            motion = make_profile(teleop["profile"], **teleop["params"]).duration
+            assert sc["duration_s"] == pytest.approx(motion + config.tail_s + blocked, abs=0.02)
+    assert seen >= 10
 
 
 def test_bad_ranges_are_rejected() -> None:

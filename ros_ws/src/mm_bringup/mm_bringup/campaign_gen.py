@@ -46,6 +46,7 @@ __all__ = [
     "GeneratorConfig",
     "LONG_BLOCK_S",
     "STREAM_KINDS",
+    "blocked_time_s",
     "draw_scenario",
     "draw_scenarios",
     "dump_scenario_yaml",
@@ -76,7 +77,8 @@ class GeneratorConfig:
             ``LONG_BLOCK_S + 2.5`` s and gets it; a stream that offers no place for its events is
             drawn again, 1 s longer every 10 tries).
         tail_s: Still puck after the motion [s]: time to finish the plan, settle and be judged
-            (``moves_after_stop`` looks 2 s past the stop).
+            (``moves_after_stop`` looks 2 s past the stop); a scenario with blocks runs their
+            blocked time longer (:func:`blocked_time_s`).
         base_lag_s: Range of the base drive's first-order lag [s].
         base_start_delay_s: Range of the base drive's dead start [s].
         base_wall_gap_m: Free distance from the base's front to a base-block wall [m] (small: the
@@ -345,6 +347,30 @@ def _events(kind: str, rng: np.random.Generator, windows: _Windows, motion_start
     return sorted(events, key=lambda e: e["time_s"])
 
 
+def blocked_time_s(events: list[dict[str, Any]]) -> float:
+    """How long something is blocked in ``events`` [s]: the union of their block intervals.
+
+    The completion target allows the traditional run's time plus the blocked time (the seed's
+    method waits out a block, then follows the plan at its pace), so a scenario runs that much
+    longer than the operator's motion and the tail: cut at the tail, a long block reads as a
+    deadlock of a robot still on its way.
+    """
+    since: dict[str, float] = {}
+    intervals = []
+    for event in sorted(events, key=lambda e: e["time_s"]):
+        action = str(event["action"])
+        if action.startswith("block_"):
+            since[action[len("block_"):]] = float(event["time_s"])
+        elif action.startswith("unblock_") and action[len("unblock_"):] in since:
+            intervals.append((since.pop(action[len("unblock_"):]), float(event["time_s"])))
+    total, reach = 0.0, -math.inf
+    for t0, t1 in sorted(intervals):
+        if t1 > reach:
+            total += t1 - max(t0, reach)
+            reach = t1
+    return total
+
+
 # --------------------------------------------------------------------------- scenarios
 def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) -> DrawnScenario:
     """Scenario ``index`` of the campaign drawn from ``seed``.
@@ -377,6 +403,7 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
     else:
         raise RuntimeError(f"campaign seed {seed} index {index}: no place for {event} events in a {stream} stream "
                            f"in {_ATTEMPTS} tries")
+    total += blocked_time_s(events)  # a robot that waits out its blocks has that much more to finish
     name = f"c{seed}_{index:03d}_{stream}_{event}"
     description = (f"campaign seed {seed}, scenario {index}: {stream} stream ({profile}), events {event}; "
                    f"base lag {lag:.2f} s, dead start {dead_start:.2f} s, initial yaw {psi:.2f} rad")
