@@ -672,13 +672,13 @@ class PerceptiveController(Controller):
     def _own_base_motion(self, measured: np.ndarray) -> np.ndarray:
         """The part of the base's measured (v, omega) that its own commands explain.
 
-        A base lags its command, is held short of it, or coasts down from where it was toward it;
-        it does not outrun it or move against it by itself. Each component is kept between zero,
-        the command the wheels last got, and the base's own motion of the last cycle; motion
-        outside that range is imposed on the base, by the arm when an obstacle pins the arm. Fed
-        forward, that would make the arm compensate the motion it causes (a closed chain through
-        the obstacle at a loop gain of one, which spins the base round). The arm's pose feedback
-        still absorbs every pose error, whatever moved the base.
+        A base lags its command, is held short of it, or coasts down from where it was toward it.
+        Each component is kept between zero, the command the wheels last got, and the base's own
+        motion of the last cycle; motion outside that range is imposed on the base, by the arm
+        when an obstacle pins the arm. Fed forward, that would make the arm compensate the motion
+        it causes (a closed chain through the obstacle at a loop gain of one, which spins the base
+        round). The arm's pose feedback still absorbs every pose error, whatever moved the base,
+        a drive that turns the base by itself (a yaw bias) included.
         """
         v_cmd, omega_cmd = self._base_twist(float(self._u_prev[0]), float(self._u_prev[1]))
         own = self._own_base
