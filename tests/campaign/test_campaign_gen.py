@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -128,16 +129,19 @@ def test_many_seeds_draw_without_failing(motion: tuple[float, float]) -> None:
     for seed in range(15):
         for d in draw_scenarios(seed, 16, config):
             sc = d.mapping["scenario"]
-            assert sc["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0 + blocked_time_s(sc["events"])
+            assert sc["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0 + blocked_time_s(d.scenario())
 
 
 def test_blocked_time_is_the_union_of_the_block_intervals() -> None:
     events = [{"time_s": 2.0, "action": "block_arm"}, {"time_s": 3.0, "action": "block_base"},
               {"time_s": 4.0, "action": "unblock_arm"}, {"time_s": 5.5, "action": "unblock_base"},
-              {"time_s": 7.0, "action": "yaw_bias"}, {"time_s": 8.0, "action": "block_base"},
+              {"time_s": 7.0, "action": "yaw_bias", "value": 0.05}, {"time_s": 8.0, "action": "block_base"},
               {"time_s": 9.0, "action": "unblock_base"}]
-    assert blocked_time_s(events) == pytest.approx(3.5 + 1.0)
-    assert blocked_time_s([]) == 0.0
+    mapping = copy.deepcopy(draw_scenarios(11, 1)[0].mapping)
+    mapping["scenario"].update(duration_s=20.0, events=events)
+    assert blocked_time_s(Scenario.from_mapping(mapping)) == pytest.approx(3.5 + 1.0)
+    mapping["scenario"]["events"] = []
+    assert blocked_time_s(Scenario.from_mapping(mapping)) == 0.0
 
 
 def test_a_scenario_runs_its_blocked_time_longer() -> None:
@@ -146,7 +150,7 @@ def test_a_scenario_runs_its_blocked_time_longer() -> None:
     seen = 0
     for d in draw_scenarios(11, 40, config):
         sc = d.mapping["scenario"]
-        blocked = blocked_time_s(sc["events"])
+        blocked = blocked_time_s(d.scenario())
         if blocked > 0.0:
             seen += 1
             teleop = sc["teleop"]

@@ -347,27 +347,20 @@ def _events(kind: str, rng: np.random.Generator, windows: _Windows, motion_start
     return sorted(events, key=lambda e: e["time_s"])
 
 
-def blocked_time_s(events: list[dict[str, Any]]) -> float:
-    """How long something is blocked in ``events`` [s]: the union of their block intervals.
+def blocked_time_s(scenario: Scenario) -> float:
+    """How long something is blocked in ``scenario`` [s]: the union of its blocked intervals
+    (:meth:`Scenario.blocked_intervals`).
 
     The completion target allows the traditional run's time plus the blocked time (the seed's
     method waits out a block, then follows the plan at its pace), so a scenario runs that much
     longer than the operator's motion and the tail: cut at the tail, a long block reads as a
     deadlock of a robot still on its way.
     """
-    since: dict[str, float] = {}
-    intervals = []
-    for event in sorted(events, key=lambda e: e["time_s"]):
-        action = str(event["action"])
-        if action.startswith("block_"):
-            since[action[len("block_"):]] = float(event["time_s"])
-        elif action.startswith("unblock_") and action[len("unblock_"):] in since:
-            intervals.append((since.pop(action[len("unblock_"):]), float(event["time_s"])))
     total, reach = 0.0, -math.inf
-    for t0, t1 in sorted(intervals):
-        if t1 > reach:
-            total += t1 - max(t0, reach)
-            reach = t1
+    for block in scenario.blocked_intervals():  # sorted by start
+        if block.end_s > reach:
+            total += block.end_s - max(block.start_s, reach)
+            reach = block.end_s
     return total
 
 
@@ -403,7 +396,6 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
     else:
         raise RuntimeError(f"campaign seed {seed} index {index}: no place for {event} events in a {stream} stream "
                            f"in {_ATTEMPTS} tries")
-    total += blocked_time_s(events)  # a robot that waits out its blocks has that much more to finish
     name = f"c{seed}_{index:03d}_{stream}_{event}"
     description = (f"campaign seed {seed}, scenario {index}: {stream} stream ({profile}), events {event}; "
                    f"base lag {lag:.2f} s, dead start {dead_start:.2f} s, initial yaw {psi:.2f} rad")
@@ -420,6 +412,9 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
         "events": events,
     }}
     drawn = DrawnScenario(name, index, stream, event, mapping)
+    # A robot that waits out its blocks has that much more to finish (the blocks end before the
+    # motion does, so the motion's duration does not clip them).
+    mapping["scenario"]["duration_s"] = _r(total + blocked_time_s(drawn.scenario()), 2)
     drawn.scenario()  # validates
     return drawn
 
