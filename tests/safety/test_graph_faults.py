@@ -514,6 +514,14 @@ def _forget_the_old_world(probe: GraphProbe) -> None:
 COORDINATION_NODES = ("spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller")
 
 
+def _graph_state(g: Graph, probe: GraphProbe) -> str:
+    """What the nodes last said (statuses and log tails), for a failure message."""
+    said = [f"{label} {status_values(q[-1]) if q else None}" for label, q in (
+        ("controller", probe.ctrl_status), ("plan", probe.plan_status), ("teleop", probe.teleop_status))]
+    tails = [f"--- {name}\n{g.nodes[name].log_tail(8)}" for name in COORDINATION_NODES]
+    return "\n".join(said + tails)
+
+
 def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     """A restarted stand-in is a new world: it begins again at the
     initial pose with sim time from 0. While it is dead, sim time stands still and nothing is
@@ -546,7 +554,9 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
           f"restart {dv:.2f} m/s^2, s* along the new plan {min(s_new):.3f}..{max(s_new):.3f}")
     assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2: {where})"
     assert min(s_new) < 0.02, "s* did not start over on the new plan"
-    assert max(s_new) > min(s_new) + 0.05, "the operator cannot drive after the stand-in restart"
+    assert max(s_new) > min(s_new) + 0.05, (
+        "the operator cannot drive after the stand-in restart: s* of the plans begun at "
+        f"{sorted({t0 for t, _, t0 in probe.s_star if t >= t_restart})}\n" + _graph_state(g, probe))
     assert probe.all_finite()
     for name in COORDINATION_NODES:
         log = g.nodes[name].log_path.read_text()
