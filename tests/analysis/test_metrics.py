@@ -16,7 +16,7 @@ from mm_bringup.metrics import (
     write_metrics,
     yaw_from_quaternion,
 )
-from mm_bringup.runlog import RunLog
+from mm_bringup.runlog import BlockedInterval, RunLog, blocked_time_s
 
 REQUIRED_KEYS = {
     "scenario", "method", "duration_s", "rms_contour_error_m", "max_contour_error_m", "rms_time_error_m",
@@ -88,6 +88,17 @@ def test_block_with_known_stop_gives_rest_and_resume_latency_and_growth() -> Non
     assert metrics["blocked_time_s"] == pytest.approx(2.0)
     assert metrics["max_contour_error_m"] == pytest.approx(0.002, abs=1e-9)
     assert metrics["max_cmd_linear_mps"] is None  # no commands recorded
+
+
+def test_blocked_time_counts_overlapping_blocks_once() -> None:
+    """The base and the arm blocked at once: the robot waits once (the completion allowance)."""
+    blocks = [BlockedInterval(2.0, 5.0, "base"), BlockedInterval(4.0, 6.0, "arm"),
+              BlockedInterval(8.0, 9.0, "base"), BlockedInterval(8.5, 8.7, "arm")]
+    assert blocked_time_s(blocks) == pytest.approx(4.0 + 1.0)
+    assert blocked_time_s(list(reversed(blocks))) == pytest.approx(5.0)
+    assert blocked_time_s([]) == 0.0
+    metrics = compute_metrics(RunLog(**{**blocked_log().__dict__, "blocked_intervals": tuple(blocks[:2])}))
+    assert metrics["blocked_time_s"] == pytest.approx(4.0)
 
 
 def test_block_never_at_rest_gives_null_rest_latency() -> None:

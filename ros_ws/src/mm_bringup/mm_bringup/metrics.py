@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mm_bringup.runlog import RunLog
+from mm_bringup.runlog import RunLog, blocked_time_s
 
 __all__ = [
     "COMPLETION_PROGRESS_SLACK_M",
@@ -521,7 +521,7 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         "max_yaw_error_rad": _max_abs(errors.yaw_contour_rad),
         "rms_time_yaw_error_rad": _rms(errors.yaw_time_rad),
         "blocked_intervals": blocks,
-        "blocked_time_s": float(sum(b["duration_s"] for b in blocks)),
+        "blocked_time_s": blocked_time_s(log.blocked_intervals),
         "max_cmd_linear_mps": _max_abs(log.cmd_base[:, 0]),
         "max_cmd_angular_radps": _max_abs(log.cmd_base[:, 1]),
         "max_cmd_joint_radps": _max_abs(log.cmd_arm),

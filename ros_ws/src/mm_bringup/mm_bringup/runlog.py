@@ -15,6 +15,7 @@ Poses are ``[x, y, z, qx, qy, qz, qw]`` (m, unit quaternion) in ``odom``. Missin
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -24,6 +25,7 @@ import numpy as np
 __all__ = [
     "BLOCK_SUBSYSTEMS",
     "BlockedInterval",
+    "blocked_time_s",
     "join_plans",
     "RunLog",
     "RunLogError",
@@ -83,6 +85,20 @@ class BlockedInterval:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form ``{start_s, end_s, subsystem}``."""
         return {"start_s": self.start_s, "end_s": self.end_s, "subsystem": self.subsystem}
+
+
+def blocked_time_s(intervals: Sequence[BlockedInterval]) -> float:
+    """How long anything was blocked [s]: the length of the union of ``intervals``.
+
+    The base and the arm may be blocked at once; the robot then waits once, so overlapping
+    intervals count once (the completion allowance and a scenario's extra time both use this).
+    """
+    total, reach = 0.0, -math.inf
+    for block in sorted(intervals, key=lambda b: b.start_s):
+        if block.end_s > reach:
+            total += block.end_s - max(block.start_s, reach)
+            reach = block.end_s
+    return total
 
 
 def join_plans(plans: Sequence[tuple[float, np.ndarray]], reached: Mapping[float, float]
