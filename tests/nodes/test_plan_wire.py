@@ -24,31 +24,50 @@ def _plan(t0: float, n: int, dt: float = 0.02) -> Plan:
 
 def test_chunks_rebuild_the_plan_and_resent_rows_are_harmless() -> None:
     plan, receiver = _plan(0.14, 30), PlanReceiver()
-    receiver.add(plan_chunk_msg(plan, 0, 10))
-    receiver.add(plan_chunk_msg(plan, 5, 20))  # overlaps: rows 5-9 again
-    receiver.add(plan_chunk_msg(plan, 20))
+    receiver.add(plan_chunk_msg(plan, 0, 10), 0.15)
+    receiver.add(plan_chunk_msg(plan, 5, 20), 0.3)  # overlaps: rows 5-9 again
+    receiver.add(plan_chunk_msg(plan, 20), 0.6)
     assert len(receiver.plan) == 30 and receiver.generation == 0
     assert same_plan(receiver.plan, 0.14) and not same_plan(receiver.plan, 0.16)
 
 
 def test_a_gap_is_an_error_and_a_new_plan_starts_over() -> None:
     receiver = PlanReceiver()
-    receiver.add(plan_chunk_msg(_plan(0.14, 30), 0, 10))
+    receiver.add(plan_chunk_msg(_plan(0.14, 30), 0, 10), 0.15)
     with pytest.raises(MessageError, match="gap"):
-        receiver.add(plan_chunk_msg(_plan(0.14, 30), 15))
-    receiver.add(plan_chunk_msg(_plan(0.9, 5), 0))  # motion_plan restarted
+        receiver.add(plan_chunk_msg(_plan(0.14, 30), 15), 0.5)
+    receiver.add(plan_chunk_msg(_plan(0.9, 5), 0), 0.9)  # motion_plan restarted
     assert receiver.generation == 1 and plan_id(receiver.plan) == pytest.approx(0.9)
 
 
 def test_after_the_clock_ran_back_the_old_plan_goes_and_a_new_one_stays() -> None:
     old = PlanReceiver()
-    old.add(plan_chunk_msg(_plan(0.14, 300), 0))  # made up to t = 6.12 s, before the restart
-    assert old.forget_plan_beyond(0.05)
+    old.add(plan_chunk_msg(_plan(0.14, 300), 0), 0.15)  # made up to t = 6.12 s, before the restart
+    assert old.forget_old_world(0.05)
     assert len(old.plan) == 0 and old.generation == 1 and math.isnan(plan_id(old.plan))
     # this node saw the jump after motion_plan had begun the new plan (t0 0.02) and sent chunks
     new = PlanReceiver()
-    new.add(plan_chunk_msg(_plan(0.14, 300), 0))
-    new.add(plan_chunk_msg(_plan(0.02, 10), 0))
-    assert not new.forget_plan_beyond(0.5)
+    new.add(plan_chunk_msg(_plan(0.14, 300), 0), 0.15)
+    new.add(plan_chunk_msg(_plan(0.02, 10), 0), 6.2)  # this node's clock still read the old world's
+    assert not new.forget_old_world(0.5)
     assert len(new.plan) == 10 and same_plan(new.plan, 0.02)
-    assert not PlanReceiver().forget_plan_beyond(0.0)  # nothing held: nothing to do
+    assert not PlanReceiver().forget_old_world(0.0)  # nothing held: nothing to do
+
+
+def test_a_new_plan_stamped_ahead_of_the_lagging_clock_stays() -> None:
+    """This node's first /clock of the new world reads 0.10 s, while motion_plan, ahead of it,
+    had sent the new plan up to t = 0.20 s: the plan is the new world's all the same (dropping
+    it left the node rejecting every later chunk as a gap, for the rest of the run)."""
+    receiver = PlanReceiver()
+    receiver.add(plan_chunk_msg(_plan(0.02, 10), 0), 143.6)
+    assert not receiver.forget_old_world(0.10)
+    receiver.add(plan_chunk_msg(_plan(0.02, 20), 10), 0.3)
+    assert len(receiver.plan) == 20
+
+
+def test_an_old_plan_of_a_world_restarted_early_goes() -> None:
+    """The stand-in restarted 1 s after it began: the old plan (t0 0.5 s, received at 0.51 s) lies
+    within the new world's first second too, yet it was received on the clock it was stamped on."""
+    receiver = PlanReceiver()
+    receiver.add(plan_chunk_msg(_plan(0.5, 20), 0), 0.51)
+    assert receiver.forget_old_world(0.2)

@@ -13,6 +13,7 @@ test), told what is held through its stdin; each Joy is stamped with its send ti
 from __future__ import annotations
 
 import multiprocessing
+import os
 import subprocess
 import sys
 import threading
@@ -38,8 +39,11 @@ def _publish_joy(state: Any, stats: Any, stop: Any, period_s: float) -> None:
     pub = node.create_publisher(Joy, JOY_TOPIC, 10)
     next_t = time.monotonic()
     last_sent: float | None = None
+    parent = os.getppid()
     try:
-        while not stop.is_set():
+        # A test process killed from outside (a timeout) never sets ``stop``: stop with it, or a
+        # second Joy publisher outlives the run on the domain.
+        while not stop.is_set() and os.getppid() == parent:
             with state.get_lock():
                 values = list(state[:])
             if values[0] != 0.0:

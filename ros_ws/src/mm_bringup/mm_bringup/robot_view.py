@@ -72,7 +72,7 @@ class RobotViewNode(Node):
     def start_over(self) -> None:
         """A restarted world (the clock ran backwards): no trail, no plan from before."""
         self.state = MeasuredState(self.model.params.arm_joints)
-        self.receiver.forget_plan_beyond(self.now_s())
+        self.receiver.forget_old_world(self.now_s())
         self.trail: list[np.ndarray] = []
         self.published = 0
 
@@ -81,7 +81,7 @@ class RobotViewNode(Node):
 
     def on_plan(self, msg: Float64MultiArray) -> None:
         try:
-            self.receiver.add(msg)
+            self.receiver.add(msg, self.now_s())
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 

@@ -178,7 +178,7 @@ class CoordinationControllerNode(Node):
         measurement, limiter at rest."""
         self.cycle.start_over()
         self.state = MeasuredState(self.arm_joints)
-        self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
+        self.receiver.forget_old_world(self.now_s())  # a plan of the world before the restart
         self.estimate: Estimate | None = None
         self.estimate_plan = math.nan  # plan_t0 of the plan the estimate belongs to
         # The last s* received for the plan held when it came (plan_t0, s*): the resume point a
@@ -220,7 +220,7 @@ class CoordinationControllerNode(Node):
     # ---------------------------------------------------------------- inputs
     def on_plan(self, msg: Float64MultiArray) -> None:
         try:
-            self.receiver.add(msg)
+            self.receiver.add(msg, self.now_s())
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 

@@ -85,7 +85,7 @@ class PerceptiveReferenceNode(Node):
     def start_over(self) -> None:
         """As at start-up (a plan begun after a restart is kept): no estimate, nothing to resume from."""
         self.state = MeasuredState(self.model.params.arm_joints)
-        self.receiver.forget_plan_beyond(self.now_s())  # a plan of the world before the restart
+        self.receiver.forget_old_world(self.now_s())  # a plan of the world before the restart
         self.resume: tuple[float, float] | None = None  # (plan_t0, s*) to resume from
         self.controller_plan: tuple[float, int] | None = None  # (plan_t0, rows) the controller holds
         self.estimation = EstimationCycle(self.model, EstimatorConfig(
@@ -100,7 +100,7 @@ class PerceptiveReferenceNode(Node):
 
     def on_plan(self, msg: Float64MultiArray) -> None:
         try:
-            self.receiver.add(msg)
+            self.receiver.add(msg, self.now_s())
         except MessageError as error:
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
 

@@ -14,6 +14,8 @@ one (after a motion_plan restart the old s* would index the new plan metres too 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -62,23 +64,31 @@ class PlanReceiver:
     def __init__(self) -> None:
         self.plan = Plan()
         self.generation = 0  # counts new plans (restarts of motion_plan)
+        self._received_s = math.nan  # the node's clock when the plan held began to arrive [s]
 
-    def forget_plan_beyond(self, now_s: float) -> bool:
-        """Drop the plan held if it reaches past ``now_s`` [s]; returns whether it did.
+    def forget_old_world(self, now_s: float) -> bool:
+        """After the clock ran backwards to ``now_s`` [s]: drop the plan held if it was made in the
+        world before the restart; returns whether it did.
 
-        After the clock ran backwards (the stand-in restarted, sim time began again) a plan made
-        before the jump ends in the future, while a new plan, begun after the jump, ends before
-        now: the nodes see the jump at different moments, so the new plan's first chunks may
-        already be here and must be kept.
+        The nodes see the jump at different moments (each discovers the restarted stand-in's
+        /clock in its own time), so a plan begun after the jump may already be here, stamped on the
+        new clock while this node's clock still read the old one: its start lies near the new
+        clock and far from the time this node received it. A plan of the old world was received on
+        the clock it was stamped on. Neither "ends in the future" nor any fixed margin tells them
+        apart: the new plan's last rows may be stamped ahead of this node's lagging clock.
         """
-        if len(self.plan) and float(self.plan.t[-1]) > now_s + 1e-6:
-            self.plan = Plan()
-            self.generation += 1
-            return True
-        return False
+        if not len(self.plan):
+            return False
+        t0 = plan_id(self.plan)
+        if abs(t0 - now_s) < abs(t0 - self._received_s):
+            return False
+        self.plan = Plan()
+        self.generation += 1
+        return True
 
-    def add(self, msg: Float64MultiArray) -> int:
-        """Take one chunk; returns the number of rows appended.
+    def add(self, msg: Float64MultiArray, received_s: float) -> int:
+        """Take one chunk received at ``received_s`` (the node's clock) [s]; returns the number
+        of rows appended.
 
         Raises:
             MessageError: the chunk is malformed, has a gap, or does not continue the plan.
@@ -91,7 +101,11 @@ class PlanReceiver:
         ):
             self.plan = Plan()
             self.generation += 1
+        held = len(self.plan)
         try:
-            return self.plan.append_rows(rows, start_index=first)
+            added = self.plan.append_rows(rows, start_index=first)
         except PlanError as error:
             raise MessageError(f"plan chunk at row {first}: {error}") from error
+        if not held and added:
+            self._received_s = float(received_s)
+        return added
