@@ -78,6 +78,7 @@ class BaseCommand(NamedTuple):
     # lose commands while it stalls (the controller's publisher keeps the last 10), so receive
     # times alone can make two commands 0.2 s apart look consecutive.
     stamp_s: float = math.nan
+    sent_wall_s: float = math.nan  # when the controller published it (DDS source time, wall) [s]
 
 
 class ArmCommand(NamedTuple):
@@ -85,6 +86,15 @@ class ArmCommand(NamedTuple):
 
     stamp_s: float  # the controller's stamp, on its clock [s]
     velocity: tuple[float, ...]  # rad/s, arm joint order
+    sent_wall_s: float = math.nan  # when the controller published it (DDS source time, wall) [s]
+
+
+def _sent_wall_s(info: object) -> float:
+    """When a message was published (its DDS source timestamp, wall) [s]; NaN where none."""
+    try:
+        return int(info["source_timestamp"]) * 1e-9  # type: ignore[index]
+    except (KeyError, TypeError, ValueError):
+        return math.nan
 
 
 class EeTwist(NamedTuple):
@@ -160,12 +170,12 @@ class GraphProbe(Probe):
             self._arm_stamp = math.nan
         self.clock = t
 
-    def _on_cmd(self, msg: Twist) -> None:
-        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp)))
+    def _on_cmd(self, msg: Twist, info: object) -> None:
+        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp, _sent_wall_s(info))))
 
-    def _on_arm(self, msg: JointState) -> None:
+    def _on_arm(self, msg: JointState, info: object) -> None:
         self._arm_stamp = stamp_to_s(msg.header.stamp)
-        self.arm.append((self.clock, ArmCommand(self._arm_stamp, tuple(msg.velocity))))
+        self.arm.append((self.clock, ArmCommand(self._arm_stamp, tuple(msg.velocity), _sent_wall_s(info))))
 
     def _on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular
@@ -511,6 +521,8 @@ def _forget_the_old_world(probe: GraphProbe) -> None:
         samples.clear()
 
 
+# A controller cycle that had the stand-in's last state before the kill may still be sending [s, wall].
+IN_FLIGHT_S = 0.1
 COORDINATION_NODES = ("spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller")
 
 
@@ -534,12 +546,15 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     t_old = probe.clock
     entry.process.kill()
     entry.process.wait(10)
-    n_cmd, n_arm = len(probe.cmd), len(probe.arm)
+    t_dead = time.time() + IN_FLIGHT_S
     probe.spin_for(2.0)  # wall time: sim time stands still
-    dead = [m for _, m in probe.cmd[n_cmd:]]
-    dead_arm = [m for _, m in probe.arm[n_arm:]]
-    assert all(m.v == 0.0 and m.omega == 0.0 for m in dead[5:]), "commands while the robot is gone"
-    assert all(_arm(m) == 0.0 for m in dead_arm[5:])
+    # What the controller sent once the robot was gone (a probe behind a backlog receives commands
+    # of before the kill later: when they were sent tells them apart).
+    dead = [m for _, m in probe.cmd if m.sent_wall_s > t_dead]
+    dead_arm = [m for _, m in probe.arm if m.sent_wall_s > t_dead]
+    assert all(math.isfinite(m.sent_wall_s) for _, m in probe.cmd[-5:]), "no source timestamps"
+    assert all(m.v == 0.0 and m.omega == 0.0 for m in dead), "commands while the robot is gone"
+    assert all(_arm(m) == 0.0 for m in dead_arm)
     _forget_the_old_world(probe)
     g._spawn(entry)
     assert probe.spin_until(lambda: probe.clock < t_old - 1.0 and entry.alive(), 60.0), f"no new sim time\n{entry.log_tail()}"
@@ -550,7 +565,8 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
     dv, where = _max_slope(cmds)
     s_new = [s for t, s, _ in probe.s_star if t >= t_restart]
-    print(f"case 16 stand-in: sim time {t_old:.2f} -> {t_restart:.2f} s, max base command slope after "
+    print(f"case 16 stand-in: {len(dead)} base and {len(dead_arm)} arm commands sent while it was gone (all zero); "
+          f"sim time {t_old:.2f} -> {t_restart:.2f} s, max base command slope after "
           f"restart {dv:.2f} m/s^2, s* along the new plan {min(s_new):.3f}..{max(s_new):.3f}")
     assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2: {where})"
     assert min(s_new) < 0.02, "s* did not start over on the new plan"
