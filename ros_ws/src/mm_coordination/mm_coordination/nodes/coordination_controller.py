@@ -318,8 +318,10 @@ class CoordinationControllerNode(Node):
 
     def publish_zero(self) -> None:
         self.cycle.hold_still()
-        self.publish_base(0.0, 0.0)
+        # The order of every cycle (publish_command): the arm command, which carries the stamp,
+        # then the base's, which does not; a reader pairs each twist with the stamp before it.
         self.publish_arm(np.zeros(len(self.arm_joints)), self.now_s())
+        self.publish_base(0.0, 0.0)
 
     def publish_status(self) -> None:
         command = self.last
