@@ -18,9 +18,9 @@ from mm_bringup.campaign_gen import (
     GeneratorConfig,
     draw_scenarios,
     dump_scenario_yaml,
-    scenario_blocked_time_s,
 )
 from mm_bringup.joy_profiles import AXIS_RANGE, make_profile
+from mm_bringup.runlog import blocked_time_s
 from mm_bringup.scenario import Scenario
 
 
@@ -129,7 +129,7 @@ def test_many_seeds_draw_without_failing(motion: tuple[float, float]) -> None:
     for seed in range(15):
         for d in draw_scenarios(seed, 16, config):
             sc = d.mapping["scenario"]
-            assert sc["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0 + scenario_blocked_time_s(d.scenario())
+            assert sc["duration_s"] <= motion[1] + 12.0 + config.tail_s + 2.0 + blocked_time_s(d.scenario().blocked_intervals())
 
 
 def test_blocked_time_is_the_union_of_the_block_intervals() -> None:
@@ -139,9 +139,9 @@ def test_blocked_time_is_the_union_of_the_block_intervals() -> None:
               {"time_s": 9.0, "action": "unblock_base"}]
     mapping = copy.deepcopy(draw_scenarios(11, 1)[0].mapping)
     mapping["scenario"].update(duration_s=20.0, events=events)
-    assert scenario_blocked_time_s(Scenario.from_mapping(mapping)) == pytest.approx(3.5 + 1.0)
+    assert blocked_time_s(Scenario.from_mapping(mapping).blocked_intervals()) == pytest.approx(3.5 + 1.0)
     mapping["scenario"]["events"] = []
-    assert scenario_blocked_time_s(Scenario.from_mapping(mapping)) == 0.0
+    assert blocked_time_s(Scenario.from_mapping(mapping).blocked_intervals()) == 0.0
 
 
 def test_a_scenario_runs_its_blocked_time_longer() -> None:
@@ -150,7 +150,7 @@ def test_a_scenario_runs_its_blocked_time_longer() -> None:
     seen = 0
     for d in draw_scenarios(11, 40, config):
         sc = d.mapping["scenario"]
-        blocked = scenario_blocked_time_s(d.scenario())
+        blocked = blocked_time_s(d.scenario().blocked_intervals())
         if blocked > 0.0:
             seen += 1
             teleop = sc["teleop"]

@@ -47,7 +47,6 @@ __all__ = [
     "GeneratorConfig",
     "LONG_BLOCK_S",
     "STREAM_KINDS",
-    "scenario_blocked_time_s",
     "draw_scenario",
     "draw_scenarios",
     "dump_scenario_yaml",
@@ -79,7 +78,7 @@ class GeneratorConfig:
             drawn again, 1 s longer every 10 tries).
         tail_s: Still puck after the motion [s]: time to finish the plan, settle and be judged
             (``moves_after_stop`` looks 2 s past the stop); a scenario with blocks runs their
-            blocked time longer (:func:`scenario_blocked_time_s`).
+            blocked time longer (:func:`mm_bringup.runlog.blocked_time_s`).
         base_lag_s: Range of the base drive's first-order lag [s].
         base_start_delay_s: Range of the base drive's dead start [s].
         base_wall_gap_m: Free distance from the base's front to a base-block wall [m] (small: the
@@ -348,18 +347,6 @@ def _events(kind: str, rng: np.random.Generator, windows: _Windows, motion_start
     return sorted(events, key=lambda e: e["time_s"])
 
 
-def scenario_blocked_time_s(scenario: Scenario) -> float:
-    """How long something is blocked in ``scenario`` [s] (:func:`mm_bringup.runlog.blocked_time_s`
-    of :meth:`Scenario.blocked_intervals`).
-
-    The completion target allows the traditional run's time plus the blocked time (the seed's
-    method waits out a block, then follows the plan at its pace), so a scenario runs that much
-    longer than the operator's motion and the tail: cut at the tail, a long block reads as a
-    deadlock of a robot still on its way.
-    """
-    return blocked_time_s(scenario.blocked_intervals())
-
-
 # --------------------------------------------------------------------------- scenarios
 def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) -> DrawnScenario:
     """Scenario ``index`` of the campaign drawn from ``seed``.
@@ -409,8 +396,11 @@ def draw_scenario(seed: int, index: int, config: GeneratorConfig | None = None) 
     }}
     drawn = DrawnScenario(name, index, stream, event, mapping)
     # A robot that waits out its blocks has that much more to finish (the blocks end before the
-    # motion does, so the motion's duration does not clip them).
-    mapping["scenario"]["duration_s"] = _r(total + scenario_blocked_time_s(drawn.scenario()), 2)
+    # motion does, so the motion's duration does not clip them). The completion target allows the
+    # traditional run's time plus the blocked time (the seed's method waits out a block, then
+    # follows the plan at its pace): cut at the tail, a long block would read as a deadlock of a
+    # robot still on its way.
+    mapping["scenario"]["duration_s"] = _r(total + blocked_time_s(drawn.scenario().blocked_intervals()), 2)
     drawn.scenario()  # validates
     return drawn
 
