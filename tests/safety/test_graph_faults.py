@@ -27,6 +27,7 @@ import yaml
 rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
@@ -521,8 +522,10 @@ def _forget_the_old_world(probe: GraphProbe) -> None:
         samples.clear()
 
 
-# A controller cycle that had the stand-in's last state before the kill may still be sending [s, wall].
-IN_FLIGHT_S = 0.1
+# What the controller may still send once the stand-in is dead: one answer to each /joint_states it
+# already held (its sensor-data queue, plus the one a cycle is working on), however late a loaded
+# machine lets it run them. A command beyond those would be motion commanded without a measurement.
+ANSWERS_TO_QUEUED_STATES = qos_profile_sensor_data.depth + 1
 COORDINATION_NODES = ("spaceball_teleop", "motion_plan", "perceptive_reference", "coordination_controller")
 
 
@@ -546,15 +549,18 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     t_old = probe.clock
     entry.process.kill()
     entry.process.wait(10)
-    t_dead = time.time() + IN_FLIGHT_S
+    t_dead = time.time()
     probe.spin_for(2.0)  # wall time: sim time stands still
     # What the controller sent once the robot was gone (a probe behind a backlog receives commands
     # of before the kill later: when they were sent tells them apart).
     dead = [m for _, m in probe.cmd if m.sent_wall_s > t_dead]
     dead_arm = [m for _, m in probe.arm if m.sent_wall_s > t_dead]
     assert all(math.isfinite(m.sent_wall_s) for _, m in probe.cmd[-5:]), "no source timestamps"
-    assert all(m.v == 0.0 and m.omega == 0.0 for m in dead), "commands while the robot is gone"
-    assert all(_arm(m) == 0.0 for m in dead_arm)
+    moving = [f"{m.sent_wall_s - t_dead:.3f}" for m in dead if m.v != 0.0 or m.omega != 0.0]
+    moving_arm = [f"{m.sent_wall_s - t_dead:.3f}" for m in dead_arm if _arm(m) != 0.0]
+    assert len(moving) <= ANSWERS_TO_QUEUED_STATES and len(moving_arm) <= ANSWERS_TO_QUEUED_STATES, (
+        f"motion commanded while the robot is gone: base commands sent {moving} s after the kill, arm "
+        f"{moving_arm} s; at most {ANSWERS_TO_QUEUED_STATES} answers to states it held")
     _forget_the_old_world(probe)
     g._spawn(entry)
     assert probe.spin_until(lambda: probe.clock < t_old - 1.0 and entry.alive(), 60.0), f"no new sim time\n{entry.log_tail()}"
@@ -565,7 +571,8 @@ def test_case16_stand_in_killed_and_restarted_starts_a_new_plan(graph) -> None:
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
     dv, where = _max_slope(cmds)
     s_new = [s for t, s, _ in probe.s_star if t >= t_restart]
-    print(f"case 16 stand-in: {len(dead)} base and {len(dead_arm)} arm commands sent while it was gone (all zero); "
+    print(f"case 16 stand-in: {len(dead)} base and {len(dead_arm)} arm commands sent while it was gone "
+          f"(moving: base {moving}, arm {moving_arm} s after the kill); "
           f"sim time {t_old:.2f} -> {t_restart:.2f} s, max base command slope after "
           f"restart {dv:.2f} m/s^2, s* along the new plan {min(s_new):.3f}..{max(s_new):.3f}")
     assert dv < 5.0, f"the restart made the base command jump ({dv:.2f} m/s^2: {where})"
