@@ -8,7 +8,8 @@ import pytest
 from mm_coordination.control import ControllerConfig, Measurement, PerceptiveController, dls_solve, make_controller
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.perceptive import Estimate
-from mm_coordination.plan import COL_D, COL_SDOT, COL_T, SL_BASE, SL_Q_ARM, SL_V_W, Plan, PlanGenerator
+from mm_coordination.plan import (COL_D, COL_SDOT, COL_T, SL_BASE, SL_Q_ARM, SL_TWIST_EE_W, SL_V_W, Plan,
+                                  PlanGenerator)
 from mm_coordination.redundancy import RedundancyResolver, ResolverConfig, saturate_whole_body, velocity_limits
 
 
@@ -229,6 +230,28 @@ def test_an_arm_held_by_an_obstacle_presses_only_lead_arm_blocked_ahead(model: W
         qdot[label] = float(np.abs(cmd.qdot_arm).max())
     assert ee_error["shrinking"] < 0.0025 < 0.005 < ee_error["fixed"], ee_error
     assert qdot["shrinking"] < 0.4 * qdot["fixed"], qdot
+
+
+def test_an_arm_pushed_back_behind_its_progress_presses_only_its_lead(model: WholeBodyModel, plan: Plan) -> None:
+    """An obstacle pushed the EE back 2 cm behind s_a (which never decreases) and holds it there:
+    the arm presses along the path only its lead deep, as an arm held right at s_a does, instead of
+    2 cm deep (which, with the EE pinned, moves the joints and shoves the base)."""
+    s0 = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    qdot, along = {}, {}
+    for label, behind in (("at s_a", 0.0), ("pushed back", 0.02)):
+        ctrl = make_controller("perceptive", model, ControllerConfig())
+        s_a = s0 + behind
+        for k in range(100):
+            m = measurement_at(plan, 50, t=t + 0.01 * k)._replace(base_velocity=np.zeros(2))
+            cmd = ctrl.step(plan, m, Estimate(s_a + 0.05, s_a, s_a, "tracking", 1.0, t + 0.01 * k, 0.0, 0.0),
+                            t + 0.01 * k, 0.01)
+        jac = model.jacobian_arm_world(m.base_pose, m.q_arm)[:3]  # EE linear velocity of the arm joints
+        tangent = plan.rows[50, SL_TWIST_EE_W][:3] / np.linalg.norm(plan.rows[50, SL_TWIST_EE_W][:3])
+        along[label] = float(tangent @ (jac @ cmd.qdot_arm))
+        qdot[label] = float(np.abs(cmd.qdot_arm).max())
+    assert qdot["pushed back"] < 1.5 * qdot["at s_a"], qdot
+    assert 0.0 < along["pushed back"] < 1.5 * along["at s_a"], along
 
 
 def test_an_arm_whose_ee_moves_on_along_the_plan_keeps_its_lead(model: WholeBodyModel, plan: Plan) -> None:

@@ -737,6 +737,28 @@ class PerceptiveController(Controller):
         self._arm_response = self._filtered_response(self._arm_response, asked, achieved, dt)
         return cfg.lead_arm_blocked_s + (cfg.lead_arm_s - cfg.lead_arm_blocked_s) * self._arm_response
 
+    def _press_at_most(self, err: np.ndarray, arm_row: np.ndarray, lead: float) -> None:
+        """Cap the part of the arm's pose error ``err`` along the plan's direction at the arm's
+        reference to ``lead`` [m of s], in place.
+
+        s_a never decreases, so an obstacle that pushes the EE back leaves the arm's reference
+        further ahead of the EE than its lead: the arm would press a whole push-back deep, and
+        with the EE pinned its joints move the base instead. Measured from where the EE is, the
+        arm presses at most its lead along the path; errors across the path are corrected in full.
+        """
+        length = self.config.characteristic_length_m
+        direction = arm_row[SL_TWIST_EE_W].copy()
+        direction[3:] *= length
+        norm = float(np.linalg.norm(direction))
+        if norm <= 1e-9:
+            return  # the plan does not move the EE here: no direction to press along
+        direction /= norm
+        along = float(direction[:3] @ err[:3]) + length * float(direction[3:] @ err[3:])
+        if along > lead:
+            excess = along - lead
+            err[:3] -= excess * direction[:3]
+            err[3:] -= (excess / length) * direction[3:]
+
     def _track_ee_progress(self, pose: pin.SE3, dt: float, arm_row: np.ndarray) -> None:
         """The measured EE's motion since the last cycle along the plan's direction at the arm's
         reference then [m of s per s] (that direction is kept for the next cycle)."""
@@ -837,7 +859,8 @@ class PerceptiveController(Controller):
         # centimetres into an obstacle shoves the whole robot. Held by an obstacle, it presses only
         # lead_arm_blocked_s ahead: enough to feel the obstacle go.
         arm_row, arm_point = row, point
-        s_arm = estimate.s_a + self._arm_lead(s_ref, rate_ref, estimate.s_a, dt)
+        arm_lead = self._arm_lead(s_ref, rate_ref, estimate.s_a, dt)
+        s_arm = estimate.s_a + arm_lead
         if s_arm < s_ref:
             j, beta = plan._segment_near(s_arm, segment)
             arm_row = plan._interpolate(j, beta, self._arm_buf)
@@ -896,6 +919,7 @@ class PerceptiveController(Controller):
         if self.compensate:
             twist = arm_row[SL_TWIST_EE_W] * scale
             err = self._pose_error(arm_point, pose.translation, pose.rotation)
+            self._press_at_most(err, arm_row, arm_lead)
             err *= k_a
             twist += err
             twist -= jac[:, 0:3:2] @ self._own_base_motion(measurement.base_velocity)
