@@ -27,11 +27,18 @@ from mm_bringup.launcher import Graph
 pytestmark = pytest.mark.timeout(240)
 
 
+def _sent_wall_s(info: object) -> float:
+    """When a message was published (its DDS source timestamp, wall) [s]: a loaded probe hears of
+    a command late, and the guard's stop is timed by when it sent the zero."""
+    return int(info["source_timestamp"]) * 1e-9  # type: ignore[index]
+
+
 def test_ros2_control_graph_drives_and_the_guard_stops_a_killed_controllers_arm(ros_node, tmp_path: Path) -> None:
     node = ros_node
     seen: dict[str, list] = {"arm": [], "base": [], "js": [], "diag": [], "desc": [], "markers": []}
+    # (when the guard sent it: its DDS source time, wall [s]; the arm's velocities)
     node.create_subscription(Float64MultiArray, "/joint_group_velocity_controller/commands",
-                             lambda m: seen["arm"].append((time.monotonic(), list(m.data))), 50)
+                             lambda m, info: seen["arm"].append((_sent_wall_s(info), list(m.data))), 50)
     node.create_subscription(TwistStamped, "/diff_drive_controller/cmd_vel", seen["base"].append, 50)
     node.create_subscription(JointState, "/joint_states", seen["js"].append, qos_profile_sensor_data)
     node.create_subscription(DiagnosticArray, "/diagnostics", seen["diag"].append, 50)
@@ -68,11 +75,11 @@ def test_ros2_control_graph_drives_and_the_guard_stops_a_killed_controllers_arm(
         assert moving()
         controller = graph.nodes["coordination_controller"].process
         controller.kill()
-        killed = time.monotonic()
+        killed = time.time()  # the guard's timeout runs from here, whenever the probe hears of it
         zero = lambda: seen["arm"] and seen["arm"][-1][0] > killed and max(map(abs, seen["arm"][-1][1])) == 0.0  # noqa: E731
         assert wait_for(zero, 2.0, node.spin), "the guard did not zero the arm"
         first_zero = next(t for t, d in seen["arm"] if t > killed and max(map(abs, d)) == 0.0)
-        print(f"arm zeroed {first_zero - killed:.3f} s after the controller was killed")
+        print(f"arm zeroed {first_zero - killed:.3f} s after the controller was killed (send time)")
         assert first_zero - killed < 1.0  # 0.1 s timeout (+ scheduling: 0.08-0.16 s measured, more when loaded)
         wait_for(lambda: False, 0.5, node.spin)
         assert max(map(abs, seen["arm"][-1][1])) == 0.0

@@ -270,6 +270,25 @@ def test_an_arm_whose_ee_moves_on_along_the_plan_keeps_its_lead(model: WholeBody
     assert np.linalg.norm(cmd.p_ee_desired_in_world - expected) < 2e-4, (cmd.p_ee_desired_in_world, expected)
 
 
+def test_a_lagging_drive_is_commanded_its_shortfall_as_well(model: WholeBodyModel, plan: Plan) -> None:
+    """gain_base_velocity k: the base command is the law's (v, omega) plus k times what the measured
+    motion falls short of it; a drive that already does what the law asks gets the law's command."""
+    t = float(plan.rows[50, COL_T])
+    est = estimate(float(plan.s[50]), t)
+
+    def base_command(k: float, measured: np.ndarray) -> np.ndarray:
+        ctrl = make_controller("perceptive", model, ControllerConfig(gain_base_velocity=k, acceleration_limits=False))
+        cmd = ctrl.step(plan, measurement_at(plan, 50, t=t)._replace(base_velocity=measured), est, t, 0.01)
+        return np.array([cmd.v, cmd.omega])
+
+    law = base_command(0.0, np.zeros(2))
+    assert abs(law[0]) > 0.01, law
+    np.testing.assert_allclose(base_command(1.0, np.zeros(2)), 2.0 * law, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(base_command(1.0, law), law, rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="gain_base_velocity"):
+        ControllerConfig(gain_base_velocity=-1.0)
+
+
 def test_unknown_method_and_config_validation(model: WholeBodyModel) -> None:
     with pytest.raises(ValueError, match="unknown control method"):
         make_controller("teleport", model)

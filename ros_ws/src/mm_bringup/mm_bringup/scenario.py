@@ -75,6 +75,7 @@ CONTROLLER_PARAMETERS: dict[str, tuple[Any, ...]] = {
     "gain_ee_per_s": (5.0, 0.1, 100.0),  # 1/s
     "gain_base_per_s": (2.0, 0.1, 100.0),  # 1/s
     "gain_base_lateral_per_m2": (16.0, 0.0, 10000.0),  # 1/m^2
+    "gain_base_velocity": (1.0, 0.0, 10.0),  # -
     "lead_max_s": (0.02, 0.001, 10.0),  # m of s
     "lead_ramp_s": (0.01, 0.001, 10.0),  # m of s
     "lead_arm_s": (0.01, 0.001, 10.0),  # m of s
@@ -432,6 +433,7 @@ class Scenario:
             gain_ee_per_s=float(self.controller_value("gain_ee_per_s")),
             gain_base_per_s=float(self.controller_value("gain_base_per_s")),
             gain_base_lateral_per_m2=float(self.controller_value("gain_base_lateral_per_m2")),
+            gain_base_velocity=float(self.controller_value("gain_base_velocity")),
             lead_max_s=lead_max,
             lead_ramp_s=min(float(self.controller_value("lead_ramp_s")), lead_max),
             lead_arm_s=float(self.controller_value("lead_arm_s")),

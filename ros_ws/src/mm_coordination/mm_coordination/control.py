@@ -145,6 +145,9 @@ class ControllerConfig:
         base_pose_tracking: ``perceptive`` only: the base tracks its planned (x, y, theta) with a
             nonholonomic tracking law instead of (d, theta) (``perceptive_paper`` keeps eq. 16).
         gain_base_lateral_per_m2: Lateral-error gain of that law [1/m^2].
+        gain_base_velocity: ``perceptive`` only: the base command also carries this multiple of
+            the difference between the law's (v, omega) and the measured one, so a drive that
+            follows its command with a lag follows the law's with about 1/(1 + k) of it; 0: none [-].
         gain_arm_nullspace_per_s: Null-space pull of the perceptive arms toward the planned joints [1/s].
         lead_max_s: Largest lead of s_ref over s* [m of s].
         lead_ramp_s: Width over which the governor slows s_ref to zero before ``lead_max_s`` [m of s].
@@ -194,6 +197,7 @@ class ControllerConfig:
     gain_base_per_s: float = 2.0
     base_pose_tracking: bool = True
     gain_base_lateral_per_m2: float = 16.0
+    gain_base_velocity: float = 1.0
     gain_arm_nullspace_per_s: float = 1.0
     lead_max_s: float = 0.02
     lead_ramp_s: float = 0.01
@@ -248,6 +252,8 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not (math.isfinite(self.gain_base_velocity) and self.gain_base_velocity >= 0.0):
+            raise ValueError(f"gain_base_velocity must be finite and >= 0, got {self.gain_base_velocity}")
         if not (math.isfinite(self.gain_arm_nullspace_per_s) and self.gain_arm_nullspace_per_s >= 0.0):
             raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
         if self.lead_blocked_s > self.lead_max_s:
@@ -898,6 +904,12 @@ class PerceptiveController(Controller):
             v_c, omega_c = self._centre_arm(row, base_pose, pose.translation, v_ff, omega_ff)
             v += weight * (v_c - v)
             omega += weight * (omega_c - omega)
+        k_v = cfg.gain_base_velocity
+        if k_v and self.compensate and cfg.base_pose_tracking:
+            # A heavy drive answers its command late (a first-order lag): commanding what it misses
+            # as well, k_v times over, shortens that lag to about 1/(1 + k_v) of itself.
+            v += k_v * (v - float(measurement.base_velocity[0]))
+            omega += k_v * (omega - float(measurement.base_velocity[1]))
         ju_inv = self._ju_inv
         u[0] = ju_inv[0] * v + ju_inv[1] * omega
         u[1] = ju_inv[2] * v + ju_inv[3] * omega

@@ -92,6 +92,8 @@ PARAMS = [
     ParamSpec("gain_base_per_s", 2.0, "base (d, theta) gain [1/s]", 0.1, 100.0, read_only=True),
     ParamSpec("gain_base_lateral_per_m2", 16.0, "perceptive base: lateral-error gain of the pose "
               "tracking law [1/m^2]", 0.0, 10000.0, read_only=True),
+    ParamSpec("gain_base_velocity", 1.0, "perceptive base: multiple of its measured velocity's shortfall "
+              "added to the command, against a lagging drive [-]", 0.0, 10.0, read_only=True),
     ParamSpec("lead_max_s", 0.02, "largest lead of s_ref over s* [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_ramp_s", 0.01, "governor ramp width before lead_max_s [m]", 0.001, 10.0, read_only=True),
     ParamSpec("lead_arm_s", 0.01, "largest lead of the arm's reference over the arm's progress [m]",
@@ -131,6 +133,7 @@ class CoordinationControllerNode(Node):
             controller=ControllerConfig(
                 gain_ee_per_s=p["gain_ee_per_s"], gain_base_per_s=p["gain_base_per_s"],
                 gain_base_lateral_per_m2=p["gain_base_lateral_per_m2"],
+                gain_base_velocity=p["gain_base_velocity"],
                 lead_max_s=p["lead_max_s"], lead_ramp_s=min(p["lead_ramp_s"], p["lead_max_s"]),
                 lead_arm_s=p["lead_arm_s"], lead_arm_blocked_s=min(p["lead_arm_blocked_s"], p["lead_arm_s"]),
                 lead_blocked_s=min(p["lead_blocked_s"], p["lead_max_s"]),
