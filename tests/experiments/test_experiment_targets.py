@@ -31,12 +31,8 @@ COMPLETION_SLACK_S = 1.5
 TOLERANCE = 1.05  # 5 % on the contour-error ratios (numerical noise of the physics), stated here
 
 # Misses measured on the stand-in (in process, base measured through ground truth as in the graph):
-E1_REST = ("E1 perceptive, in process (2026-12-16, lead_max_s 0.02, lead_blocked_s 8 mm): the rest never holds "
-           "during the block. The wall stops the base at once (measured 0 within 0.1 s) and s_ref holds 11 mm "
-           "ahead of the stalled s*, but the arm keeps moving at 0.015-0.029 rad/s around the metric's 0.02 rad/s "
-           "rest threshold while it holds the EE (not the null-space pull, which now keeps the reference's pace); "
-           "the base is still commanded +0.026 m/s into the wall by its position feedback. Earlier releases "
-           "measured 0.53-0.56 s in the graph: docs/coordination.md")
+E1_REST = ("E1 perceptive, in process: at rest 0.60 s into the block, not 0.5 s; the wall stops the base at "
+           "once, the arm takes the EE to the held reference and settles below 0.02 rad/s last (docs/results.md)")
 
 
 def _metrics(name: str) -> dict[str, dict]:
