@@ -23,14 +23,9 @@ from visualization_msgs.msg import MarkerArray
 
 from mm_bringup.graph_config import load_graph_config, resolve_share_dir
 from mm_bringup.launcher import Graph
+from tests.safety.conftest import sent_wall_s
 
 pytestmark = pytest.mark.timeout(240)
-
-
-def _sent_wall_s(info: object) -> float:
-    """When a message was published (its DDS source timestamp, wall) [s]: a loaded probe hears of
-    a command late, and the guard's stop is timed by when it sent the zero."""
-    return int(info["source_timestamp"]) * 1e-9  # type: ignore[index]
 
 
 def test_ros2_control_graph_drives_and_the_guard_stops_a_killed_controllers_arm(ros_node, tmp_path: Path) -> None:
@@ -38,7 +33,7 @@ def test_ros2_control_graph_drives_and_the_guard_stops_a_killed_controllers_arm(
     seen: dict[str, list] = {"arm": [], "base": [], "js": [], "diag": [], "desc": [], "markers": []}
     # (when the guard sent it: its DDS source time, wall [s]; the arm's velocities)
     node.create_subscription(Float64MultiArray, "/joint_group_velocity_controller/commands",
-                             lambda m, info: seen["arm"].append((_sent_wall_s(info), list(m.data))), 50)
+                             lambda m, info: seen["arm"].append((sent_wall_s(info), list(m.data))), 50)
     node.create_subscription(TwistStamped, "/diff_drive_controller/cmd_vel", seen["base"].append, 50)
     node.create_subscription(JointState, "/joint_states", seen["js"].append, qos_profile_sensor_data)
     node.create_subscription(DiagnosticArray, "/diagnostics", seen["diag"].append, 50)

@@ -7,6 +7,7 @@ reported but do not widen discovery: ``ROS_LOCALHOST_ONLY=1`` and a loopback sta
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -122,6 +123,15 @@ class Probe:
         self.executor.remove_node(self.node)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def sent_wall_s(info: Any) -> float:
+    """When a message was published (its DDS source timestamp, wall) [s]; NaN where none. A probe
+    under load hears of messages late: tests that time what a node did read this, not receive time."""
+    try:
+        return int(info["source_timestamp"]) * 1e-9
+    except (KeyError, TypeError, ValueError):
+        return math.nan
 
 
 def status_values(msg: Any) -> dict[str, str]:

@@ -37,7 +37,7 @@ from mm_bringup.graph_config import parse_graph_config  # noqa: E402
 from mm_bringup.launcher import Graph, default_config_path  # noqa: E402
 from mm_coordination.nodes.convert import stamp_to_s, table_from_msg  # noqa: E402
 from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
-from tests.safety.conftest import Probe, node_env, status_values  # noqa: E402
+from tests.safety.conftest import Probe, node_env, sent_wall_s, status_values  # noqa: E402
 from tests.safety.steady_joy import SteadyJoy  # noqa: E402
 
 FORWARD = [0.0, 0.5, 0.0, 0.0, 0.0, 0.0]  # EE along world y, half deflection
@@ -88,14 +88,6 @@ class ArmCommand(NamedTuple):
     stamp_s: float  # the controller's stamp, on its clock [s]
     velocity: tuple[float, ...]  # rad/s, arm joint order
     sent_wall_s: float = math.nan  # when the controller published it (DDS source time, wall) [s]
-
-
-def _sent_wall_s(info: object) -> float:
-    """When a message was published (its DDS source timestamp, wall) [s]; NaN where none."""
-    try:
-        return int(info["source_timestamp"]) * 1e-9  # type: ignore[index]
-    except (KeyError, TypeError, ValueError):
-        return math.nan
 
 
 class EeTwist(NamedTuple):
@@ -172,11 +164,11 @@ class GraphProbe(Probe):
         self.clock = t
 
     def _on_cmd(self, msg: Twist, info: object) -> None:
-        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp, _sent_wall_s(info))))
+        self.cmd.append((self.clock, BaseCommand(msg.linear.x, msg.angular.z, self._arm_stamp, sent_wall_s(info))))
 
     def _on_arm(self, msg: JointState, info: object) -> None:
         self._arm_stamp = stamp_to_s(msg.header.stamp)
-        self.arm.append((self.clock, ArmCommand(self._arm_stamp, tuple(msg.velocity), _sent_wall_s(info))))
+        self.arm.append((self.clock, ArmCommand(self._arm_stamp, tuple(msg.velocity), sent_wall_s(info))))
 
     def _on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular

@@ -252,10 +252,10 @@ class ControllerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
-        if not (math.isfinite(self.gain_base_velocity) and self.gain_base_velocity >= 0.0):
-            raise ValueError(f"gain_base_velocity must be finite and >= 0, got {self.gain_base_velocity}")
-        if not (math.isfinite(self.gain_arm_nullspace_per_s) and self.gain_arm_nullspace_per_s >= 0.0):
-            raise ValueError(f"gain_arm_nullspace_per_s must be finite and >= 0, got {self.gain_arm_nullspace_per_s}")
+        for name in ("gain_base_velocity", "gain_arm_nullspace_per_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
         if self.lead_blocked_s > self.lead_max_s:
             raise ValueError(f"lead_blocked_s ({self.lead_blocked_s}) must not exceed lead_max_s ({self.lead_max_s})")
         if self.lead_arm_blocked_s > self.lead_arm_s:
@@ -743,22 +743,20 @@ class PerceptiveController(Controller):
         self._arm_response = self._filtered_response(self._arm_response, asked, achieved, dt)
         return cfg.lead_arm_blocked_s + (cfg.lead_arm_s - cfg.lead_arm_blocked_s) * self._arm_response
 
-    def _press_at_most(self, err: np.ndarray, arm_row: np.ndarray, lead: float) -> None:
+    def _press_at_most(self, err: np.ndarray, lead: float) -> None:
         """Cap the part of the arm's pose error ``err`` along the plan's direction at the arm's
-        reference to ``lead`` [m of s], in place.
+        reference (``_arm_tangent``, as :meth:`_track_ee_progress` left it this cycle) to ``lead``
+        [m of s], in place.
 
         s_a never decreases, so an obstacle that pushes the EE back leaves the arm's reference
         further ahead of the EE than its lead: the arm would press a whole push-back deep, and
         with the EE pinned its joints move the base instead. Measured from where the EE is, the
         arm presses at most its lead along the path; errors across the path are corrected in full.
         """
-        length = self.config.characteristic_length_m
-        direction = arm_row[SL_TWIST_EE_W].copy()
-        direction[3:] *= length
-        norm = float(np.linalg.norm(direction))
-        if norm <= 1e-9:
+        direction = self._arm_tangent
+        if direction is None:
             return  # the plan does not move the EE here: no direction to press along
-        direction /= norm
+        length = self.config.characteristic_length_m
         along = float(direction[:3] @ err[:3]) + length * float(direction[3:] @ err[3:])
         if along > lead:
             excess = along - lead
@@ -931,7 +929,7 @@ class PerceptiveController(Controller):
         if self.compensate:
             twist = arm_row[SL_TWIST_EE_W] * scale
             err = self._pose_error(arm_point, pose.translation, pose.rotation)
-            self._press_at_most(err, arm_row, arm_lead)
+            self._press_at_most(err, arm_lead)
             err *= k_a
             twist += err
             twist -= jac[:, 0:3:2] @ self._own_base_motion(measurement.base_velocity)
