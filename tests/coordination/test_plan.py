@@ -25,6 +25,8 @@ from mm_coordination.plan import (
     PlanConfig,
     PlanError,
     PlanGenerator,
+    plan_id,
+    same_plan,
 )
 
 
@@ -171,6 +173,41 @@ def test_rows_round_trip_and_rebuild_from_chunks(lateral_plan: Plan) -> None:
     bad[1, 5] = np.nan
     with pytest.raises(PlanError, match="non-finite"):
         Plan().append_rows(bad)
+
+
+def test_a_plan_forgets_the_rows_behind_and_keeps_its_indices_name_and_values(model: WholeBodyModel) -> None:
+    gen = PlanGenerator(model, PlanConfig(capacity=64))
+    full = Plan()
+    window = Plan(capacity=64)
+    name = None
+    s_probe = []
+    for k in range(6000):  # 60 s at 100 Hz, one plan
+        gen.push(np.array([0.05 * math.cos(k / 700.0), 0.05, 0.0, 0.0, 0.0, 0.05]), 0.01)
+        gen.set_progress(gen.plan.s_end)
+        full.append_rows(gen.plan.to_rows(full.end_index), start_index=full.end_index)
+        window.append_rows(gen.plan.to_rows(window.end_index), start_index=window.end_index)
+        gen.plan.forget_before(gen.plan.s_end)  # the generator needs only its last row
+        keep = window.s_end - 0.2
+        window.forget_before(keep)
+        name = name if name is not None else plan_id(window)
+        s_probe.append(keep + 0.05)
+        assert window.s[0] <= max(keep, 0.0)  # the segment containing s stays
+    assert plan_id(window) == name == plan_id(full) and same_plan(window, name)
+    np.testing.assert_array_equal(window.first_row, full.rows[0])
+    assert window.end_index == full.end_index == len(full) > 5000
+    assert len(window) < 1000 and window.first_index == full.end_index - len(window)
+    assert window.nbytes < full.nbytes / 4 and len(gen.plan) <= 600
+    # the rows held are the plan's own, at their own indices
+    np.testing.assert_array_equal(window.rows, full.rows[window.first_index:])
+    np.testing.assert_array_equal(window.to_rows(full.end_index - 3), full.rows[-3:])
+    for s in s_probe[-50:]:
+        np.testing.assert_array_equal(window.at(s).row, full.at(s).row)
+    with pytest.raises(PlanError, match="forgotten"):
+        window.to_rows(0, 10)
+    # a re-sent chunk of forgotten rows is harmless; a gap is still a gap
+    assert window.append_rows(full.to_rows(0, 100), start_index=0) == 0
+    with pytest.raises(PlanError, match="gap"):
+        window.append_rows(full.to_rows(0, 1), start_index=full.end_index + 1)
 
 
 def test_zero_twist_appends_nothing_and_time_reference_holds(model: WholeBodyModel) -> None:

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("mm_bringup.replay", "a self-contained HTML page that replays a run's bag in 3D"),
     "campaign": ("mm_bringup.campaign", "seeded scenarios x methods in parallel: invariants, summary, failures"),
     "bench": ("mm_bringup.bench", "print the speed benchmarks as JSON"),
+    "bench-shift": ("mm_bringup.bench_shift", "memory and cycle time over hours of operator input, in process"),
     "soak": ("mm_bringup.soak", "long run of the full graph with the recorder"),
     "stress-suite": ("mm_bringup.stress_suite", "the whole test suite N times on a fresh clone, failures by test"),
 }

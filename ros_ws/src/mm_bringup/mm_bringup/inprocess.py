@@ -48,7 +48,7 @@ from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import Estimate, EstimatorConfig, TravelledDistance
-from mm_coordination.plan import SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
+from mm_coordination.plan import PLAN_KEPT_BEHIND_S, SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
 from mm_coordination.planning import PlanningCycle
 from mm_coordination.supervisor import FAULTS
 from mm_coordination.teleop import TeleopFilter
@@ -199,18 +199,32 @@ def run_inprocess(
 
 
 class _Recorder:
-    """The run's series at the state instants, and the plans it drove, joined at the end."""
+    """The run's series at the state instants, and the plans it drove, joined at the end.
+
+    It keeps each plan's path as a bag does, row by row as the plan grows (:meth:`plan_rows`), so
+    the run's cycles forget the rows behind them as the graph's nodes do.
+    """
 
     def __init__(self) -> None:
         self.rec: dict[str, list[Any]] = {k: [] for k in ("t", "ee", "ee_d", "base", "q", "cb", "ca")}
         self.s_values: dict[str, list[float]] = {k: [] for k in ("ss", "sb", "sa", "sr")}
         self.faults: list[float] = []
         self.s_plan: list[float] = []  # plan name of each sample's s values
-        self.plans: list[tuple[float, Plan]] = []
+        self.plans: list[tuple[float, list[np.ndarray]]] = []  # per plan: blocks of (s, t, p, quat)
+        self._rows_taken = 0  # of the last plan
         self.reached: dict[float, float] = {}
 
     def plan_began(self, plan: Plan) -> None:
-        self.plans.append((plan_id(plan), plan))
+        self.plans.append((plan_id(plan), []))
+        self._rows_taken = plan.first_index
+
+    def plan_rows(self, plan: Plan) -> None:
+        """Take the rows the last plan gained since the last call (before any are forgotten)."""
+        if not self.plans or plan.end_index <= self._rows_taken:
+            return
+        rows = plan.to_rows(self._rows_taken)
+        self.plans[-1][1].append(np.concatenate([rows[:, :2], rows[:, SL_P_EE_W], rows[:, SL_QUAT_EE_W]], axis=1))
+        self._rows_taken = plan.end_index
 
     def sample(self, t: float, state: SimState, base_true: np.ndarray, model: WholeBodyModel,
                out: CycleOutput | None, estimate: Estimate | None, plan_name: float) -> None:
@@ -248,9 +262,7 @@ class _Recorder:
         self.s_plan.append(plan_name)
 
     def log(self, scenario: Scenario, method: str) -> RunLog:
-        tables = [(name, np.concatenate([plan.s[:, None], plan.t[:, None], plan.rows[:, SL_P_EE_W],
-                                         plan.rows[:, SL_QUAT_EE_W]], axis=1))
-                  for name, plan in self.plans if len(plan) >= 1]
+        tables = [(name, np.concatenate(blocks)) for name, blocks in self.plans if blocks]
         table, offsets = join_plans(tables, self.reached)
         if table.shape[0] < 2:
             raise ScenarioError(f"{scenario.where}: the run produced no reference path (no operator motion?)")
@@ -336,6 +348,8 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
             if tick.began and planning.plan is not None:
                 recorder.plan_began(planning.plan)
         plan = planning.plan
+        if plan is not None:
+            recorder.plan_rows(plan)
         # perceptive_reference
         if estimator_timer.due(t) and plan is not None and measurement is not None:
             estimate = estimation.step(plan, measurement, t)
@@ -350,6 +364,8 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
                 backend.set_arm_velocities(out.command.qdot_arm)
                 if out.fault and plan is not None:  # the controller's state message, as motion_plan takes it
                     planning.on_fault(plan_id(plan))
+        if plan is not None:  # what the plan's readers no longer need goes, as in their nodes
+            plan.forget_before(min(estimation.oldest_s(plan), control.oldest_s(plan)) - PLAN_KEPT_BEHIND_S)
         # record (at the state instants)
         if published:
             assert state is not None

@@ -3,7 +3,8 @@
 Publishes ``robot_description`` (std_msgs/String, the URDF, reliable + transient local, as
 robot_state_publisher does) and, at ``rate_hz``, ``mm/markers`` (visualization_msgs/MarkerArray in
 ``odom``, so no TF is needed): the plan's EE path (``mm/plan``), the EE trail (FK of the measured
-``joint_states`` and ``odom``) and the base footprint. The stand-in publishes its obstacles itself
+``joint_states`` and ``odom``) and the base footprint. The path drawn is the plan's last
+``plan_drawn_m`` of s, so a shift-long session is drawn at a constant cost. The stand-in publishes its obstacles itself
 (``sim/obstacles``). Its status goes to ``mm/robot_view/status`` and ``/diagnostics``.
 
 Live TF is not published: tf2_msgs has no pip wheel; the analysed copy of a bag has ``/tf``
@@ -42,6 +43,8 @@ PARAMS = [
     ParamSpec("trail_step_m", 0.003, "EE trail point spacing [m]", 0.0001, 1.0, read_only=True),
     ParamSpec("trail_points", 5000, "EE trail length [points]; older points are dropped", 10, 1000000,
               read_only=True),
+    ParamSpec("plan_drawn_m", 5.0, "length of the plan's path drawn, back from its end [m of s]; older "
+              "rows are dropped (the bag keeps them)", 0.1, 1000.0, read_only=True),
 ]
 
 
@@ -102,8 +105,11 @@ class RobotViewNode(Node):
         stamp_ns = self.get_clock().now().nanoseconds
         markers = []
         plan = self.receiver.plan
+        drawn_from = plan.s_end - self.p["plan_drawn_m"]
+        plan.forget_before(drawn_from)
         if len(plan):
-            markers.append(line_marker("plan ee path", _thin(plan.rows[:, SL_P_EE_W], 0.002),
+            first = max(int(plan.s.searchsorted(drawn_from, side="right")) - 1, 0)
+            markers.append(line_marker("plan ee path", _thin(plan.rows[first:, SL_P_EE_W], 0.002),
                                        (0.1, 0.1, 0.1, 0.7), 0.006, stamp_ns))
         if measurement is not None:
             ee = self.model.ee_pose_in_world(measurement.base_pose, measurement.q_arm).translation
@@ -122,7 +128,7 @@ class RobotViewNode(Node):
         status = DiagnosticStatus(name="mm/robot_view", hardware_id="mm",
                                   level=DiagnosticStatus.OK if ready else DiagnosticStatus.WARN,
                                   message="drawing" if ready else "waiting for joint_states and odom")
-        status.values = [KeyValue(key="plan_samples", value=str(len(self.receiver.plan))),
+        status.values = [KeyValue(key="plan_samples", value=str(self.receiver.plan.end_index)),
                          KeyValue(key="trail_points", value=str(len(self.trail))),
                          KeyValue(key="marker_arrays", value=str(self.published))]
         msg = DiagnosticArray(status=[status])

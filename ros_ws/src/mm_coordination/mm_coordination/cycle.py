@@ -151,6 +151,18 @@ class ControlCycle:
         self.period_s = self.config.period_s  # the usual period, smoothed [s]
         self.last: CycleOutput | None = None
 
+    def oldest_s(self, plan: Plan) -> float:
+        """The smallest s of ``plan`` the next cycle reads [m]: the last reference (both laws'
+        references only advance), the last estimate's s* (estimates only advance) and the
+        supervisor's look-back; -inf (all of it) before a cycle on this plan."""
+        last = self.last
+        if last is None or not _same_name(plan_id(plan), self._plan_name):
+            return -math.inf
+        oldest = min(float(last.command.s_ref), self.supervisor.oldest_s)
+        if last.estimate is not None:
+            oldest = min(oldest, last.estimate.s_star)
+        return oldest if math.isfinite(oldest) else -math.inf
+
     def hold_still(self) -> None:
         """Zeros went out instead of a cycle's command (a watchdog): the limiter continues from them."""
         self._u_sent = np.zeros(self.model.n_u)

@@ -46,6 +46,12 @@ class EstimationCycle:
         """Whether the estimate runs on this very plan object (a new plan needs :meth:`begin`)."""
         return self.estimator is not None and plan is self._plan
 
+    def oldest_s(self, plan: Plan) -> float:
+        """The smallest s of ``plan`` the next step reads [m] (-inf: all of it, a plan not held)."""
+        if self.estimator is None or not self.holds(plan):
+            return -math.inf
+        return min(self._s0, self.estimator.oldest_s) if self._d_offset is None else self.estimator.oldest_s
+
     def begin(self, plan: Plan, s0: float = 0.0) -> None:
         """Estimate on ``plan`` from now on, starting the search at ``s0`` [m] (clamped to the plan)."""
         self._plan = plan

@@ -299,6 +299,12 @@ class SStarEstimator:
         """Current s* [m]."""
         return self._s_star
 
+    @property
+    def oldest_s(self) -> float:
+        """The smallest s the next update reads [m]: its searches start at the last best matches
+        and only look ahead (the plan behind may be forgotten)."""
+        return min(self._m_b, self._m_a)
+
     # ------------------------------------------------------------- matching
     def _search(
         self, cols: slice, feature: list[float], weights: tuple[float, ...], s_seed: float, quat: bool,

@@ -59,6 +59,7 @@ __all__ = [
     "PlanError",
     "PlanGenerator",
     "PlanPoint",
+    "PLAN_KEPT_BEHIND_S",
     "PushResult",
     "ROW_SIZE",
     "SL_BASE",
@@ -92,6 +93,11 @@ SL_QDOT_ARM = slice(29, 36)
 COL_SDOT = 36
 SL_TWIST_EE_W = slice(37, 43)
 ROW_SIZE = 43
+#: Plan rows kept behind the oldest s a consumer still reads (its search seeds, its reference,
+#: the supervisor's look-back): margin for what the next cycles may still look at [m of s].
+PLAN_KEPT_BEHIND_S = 0.5
+# forget_before compacts storage only when at least this many rows go (and more than stay).
+_COMPACT_MIN_ROWS = 256
 # Columns interpolated by plain lerp (everything up to the velocity block), and the velocity block.
 _N_POS = 27
 _SL_VEL = slice(27, ROW_SIZE)
@@ -186,7 +192,13 @@ class PlanPoint:
 
 
 class Plan:
-    """Growing table of plan samples, strictly increasing in s; O(1) amortised append.
+    """Table of plan samples, strictly increasing in s; O(1) amortised append.
+
+    A plan held for a whole shift must not grow with it: :meth:`forget_before` drops the rows no
+    consumer needs any more (the bag keeps the history), so memory is set by the window held, not
+    by the session's length. Row indices are the plan's own (the wire's ``data_offset``): they stay
+    valid when rows are forgotten; ``first_index`` is the index of the first row held, and
+    :attr:`rows`, :attr:`s`, :attr:`t`, ``len()`` and :meth:`segment_at` see the rows held.
 
     Args:
         capacity: Initial number of rows allocated (grows by doubling).
@@ -198,11 +210,58 @@ class Plan:
         self._s = np.empty(capacity)  # contiguous copies for binary search
         self._t = np.empty(capacity)
         self._n = 0
+        self._dropped = 0  # rows forgotten at the front
+        self._first_row: np.ndarray | None = None  # row 0, which names the plan
         self._out = np.empty(ROW_SIZE)
 
     # ----------------------------------------------------------------- storage
     def __len__(self) -> int:
+        """Number of rows held."""
         return self._n
+
+    @property
+    def first_index(self) -> int:
+        """Plan index of the first row held (the number of rows forgotten)."""
+        return self._dropped
+
+    @property
+    def end_index(self) -> int:
+        """Plan index one past the last row: the number of rows the plan has had in all."""
+        return self._dropped + self._n
+
+    @property
+    def first_row(self) -> np.ndarray | None:
+        """A copy of row 0, held even when it is forgotten (None for an empty plan)."""
+        return None if self._first_row is None else self._first_row.copy()
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes allocated for the rows and their s and t copies."""
+        return self._rows.nbytes + self._s.nbytes + self._t.nbytes
+
+    def forget_before(self, s: float) -> int:
+        """No consumer reads the plan behind path parameter ``s`` [m] any more: the rows before the
+        segment containing s may go (the segment stays, so the plan at and after s is unchanged).
+
+        They go once they outnumber the rows that stay (and are at least a few hundred), so a call
+        per cycle costs O(1) amortised and the storage stays within about twice the window held.
+
+        Returns:
+            Number of rows forgotten by this call.
+        """
+        n = self._n
+        if n < 2 or not s > self._s[1]:
+            return 0
+        k = min(int(self._s[:n].searchsorted(s, side="right")) - 1, n - 1)  # row starting s's segment
+        if k < max(n - k, _COMPACT_MIN_ROWS):
+            return 0
+        kept = n - k
+        self._rows[:kept] = self._rows[k:n]
+        self._s[:kept] = self._s[k:n]
+        self._t[:kept] = self._t[k:n]
+        self._n = kept
+        self._dropped += k
+        return k
 
     @property
     def rows(self) -> np.ndarray:
@@ -261,6 +320,8 @@ class Plan:
         self._s[n] = s
         self._t[n] = row[COL_T]
         self._n = n + 1
+        if self._first_row is None:
+            self._first_row = self._rows[0].copy()
 
     def append_rows(self, rows: np.ndarray, start_index: int | None = None) -> int:
         """Append a block of samples, e.g. a chunk received from the plan topic.
@@ -268,7 +329,8 @@ class Plan:
         Args:
             rows: (k, ROW_SIZE) or flat (k * ROW_SIZE,) samples in order.
             start_index: Plan index of ``rows[0]`` when known (chunks carry it). Rows the plan
-                already holds are skipped, so re-sent chunks are harmless; a gap raises.
+                already has (held or forgotten) are skipped, so re-sent chunks are harmless; a gap
+                raises.
 
         Returns:
             Number of rows actually appended.
@@ -284,9 +346,10 @@ class Plan:
         if block.ndim != 2 or block.shape[1] != ROW_SIZE:
             raise PlanError(f"plan rows must have {ROW_SIZE} columns, got shape {block.shape}")
         if start_index is not None:
-            if start_index > self._n:
-                raise PlanError(f"gap in plan: chunk starts at {start_index}, plan has {self._n} rows")
-            block = block[self._n - start_index :]
+            end = self.end_index
+            if start_index > end:
+                raise PlanError(f"gap in plan: chunk starts at {start_index}, plan has {end} rows")
+            block = block[end - start_index :]
         if block.shape[0] == 0:
             return 0
         if not np.all(np.isfinite(block)):
@@ -300,12 +363,23 @@ class Plan:
         self._s[self._n : self._n + k] = s
         self._t[self._n : self._n + k] = block[:, COL_T]
         self._n += k
+        if self._first_row is None:
+            self._first_row = self._rows[0].copy()
         return k
 
-    def to_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
-        """Copy of samples ``[start, stop)`` as a (k, ROW_SIZE) array (``ravel()`` it to ship)."""
-        stop = self._n if stop is None else min(stop, self._n)
-        return self._rows[start:stop].copy()
+    def to_rows(self, start: int | None = None, stop: int | None = None) -> np.ndarray:
+        """Copy of the samples of plan indices ``[start, stop)`` (default: every row held) as a
+        (k, ROW_SIZE) array (``ravel()`` it to ship).
+
+        Raises:
+            PlanError: ``start`` names a row already forgotten.
+        """
+        first = self._dropped
+        start = first if start is None else start
+        if start < first:
+            raise PlanError(f"plan rows from {start} asked for, rows before {first} are forgotten")
+        stop = self.end_index if stop is None else min(stop, self.end_index)
+        return self._rows[start - first : max(stop - first, start - first)].copy()
 
     # ------------------------------------------------------------ evaluation
     def segment_at(self, s: float) -> tuple[int, float]:
@@ -477,17 +551,19 @@ class PlanConfig:
 
 
 def plan_id(plan: Plan) -> float:
-    """The plan's name: its start time, the ``t`` of its first row [s] (NaN for an empty plan).
+    """The plan's name: its start time, the ``t`` of its row 0 [s] (NaN for an empty plan).
 
     An s* estimate carries the name of the plan it was measured on, so that no node applies an s*
     of one plan to another (a new plan after an operator stop or a restart begins at s = 0 again).
     """
-    return float(plan._t[0]) if plan._n else math.nan
+    first = plan._first_row
+    return float(first[COL_T]) if first is not None else math.nan
 
 
 def same_plan(plan: Plan, name: float) -> bool:
     """Whether ``name`` (an estimate's ``plan_t0``) names ``plan``."""
-    return plan._n > 0 and abs(float(plan._t[0]) - name) <= 1e-9
+    first = plan._first_row
+    return first is not None and abs(float(first[COL_T]) - name) <= 1e-9
 
 
 def integrate_base_pose(base_pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:

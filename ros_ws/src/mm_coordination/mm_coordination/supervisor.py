@@ -106,6 +106,12 @@ class Supervisor:
         self._s_end_seen = math.nan
         self._t_stopped: float | None = None  # since when the plan stands stopped [s]
 
+    @property
+    def oldest_s(self) -> float:
+        """The smallest s the next check reads [m]: the tracked match less the overspeed check's
+        look-back (the whole-plan search of :meth:`_off_path` sees the rows still held)."""
+        return self._s_match - self.config.window_behind_s
+
     # ---------------------------------------------------------------- checks
     def _off_path(self, plan: Plan, position: np.ndarray, rotation: np.ndarray) -> bool:
         """Whether no sample of the plan lies within the tube of the EE (position and angle at one sample).

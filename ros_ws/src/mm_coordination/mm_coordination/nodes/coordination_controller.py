@@ -57,7 +57,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
-from mm_coordination.plan import Plan, plan_id, same_plan
+from mm_coordination.plan import PLAN_KEPT_BEHIND_S, Plan, plan_id, same_plan
 from mm_coordination.safety import warn_discovery
 from mm_coordination.supervisor import FAULTS
 
@@ -279,6 +279,7 @@ class CoordinationControllerNode(Node):
         out = self.cycle.step(plan, self.estimate, self.estimate_plan, self.state.measurement(), now)
         if out is None:
             return
+        plan.forget_before(self.cycle.oldest_s(plan) - PLAN_KEPT_BEHIND_S)
         self.cycles += 1
         if out.command.safe_stop:
             self.zero_cycles += 1
@@ -342,7 +343,7 @@ class CoordinationControllerNode(Node):
             status.level = DiagnosticStatus.ERROR
             status.message = "; ".join(self.qos_problems.values())
         values = {"method": self.p["method"], "cycles": str(self.cycles), "zero_cycles": str(self.zero_cycles),
-                  "plan_samples": str(len(self.receiver.plan)),
+                  "plan_samples": str(self.receiver.plan.end_index),
                   "joint_limit": limit_joints, "singularity": singularity,
                   "condition_number": f"{condition:.1f}", "last_input_error": self.last_input_error,
                   "qos_incompatible": "; ".join(self.qos_problems.values())}
@@ -359,7 +360,7 @@ class CoordinationControllerNode(Node):
         word_plan, word_s_star = self.word
         self.last_s_star_pub.publish(table_msg(LAST_S_STAR_FIELDS, np.array([[
             self.now_s(), float(word_s_star), float(word_plan), float(plan_id(self.receiver.plan)),
-            float(len(self.receiver.plan))]])))
+            float(self.receiver.plan.end_index)]])))
 
 
 def main(args: list[str] | None = None) -> int:

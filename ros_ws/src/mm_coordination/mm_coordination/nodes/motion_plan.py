@@ -179,12 +179,15 @@ class MotionPlanNode(Node):
                 f"plan backlog {result.backlog_s:.3f} m at its bound: operator input refused until the "
                 "robot catches up", throttle_duration_sec=2.0,
             )
-        n = len(gen.plan)
+        n = gen.plan.end_index
         if n > self.published_rows and (now - self.t_last_chunk >= self.p["chunk_period_s"]
                                         or self.published_rows == 0):
             self.plan_pub.publish(plan_chunk_msg(gen.plan, self.published_rows, n))
             self.published_rows = n
             self.t_last_chunk = now
+            # Every row is out: the plan's readers hold their copies and late joiners get the
+            # topic's history; the generator itself needs only the last row.
+            gen.plan.forget_before(gen.plan.s_end)
 
     def publish_status(self) -> None:
         status = DiagnosticStatus(name="mm/motion_plan", hardware_id="mm")
@@ -199,7 +202,7 @@ class MotionPlanNode(Node):
         values = {"reason": self.last_reason}
         if gen is not None:
             values.update(
-                samples=str(len(gen.plan)), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
+                samples=str(gen.plan.end_index), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
                 refused=str(gen.refused_count), holding=str(gen.holding).lower(),
             )
         values["operator_stops"] = str(self.planning.operator.stops)

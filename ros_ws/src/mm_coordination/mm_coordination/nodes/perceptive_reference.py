@@ -41,7 +41,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig
-from mm_coordination.plan import SL_P_EE_W, plan_id, same_plan
+from mm_coordination.plan import PLAN_KEPT_BEHIND_S, SL_P_EE_W, plan_id, same_plan
 
 REFERENCE_TOPIC = "mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
@@ -130,7 +130,7 @@ class PerceptiveReferenceNode(Node):
         if self.resume is not None and same_plan(plan, self.resume[0]):
             return plan.s_end >= self.resume[1]
         if self.controller_plan is not None and same_plan(plan, self.controller_plan[0]):
-            return len(plan) >= self.controller_plan[1]
+            return plan.end_index >= self.controller_plan[1]
         return False
 
     def on_joints(self, msg: JointState) -> None:
@@ -190,6 +190,7 @@ class PerceptiveReferenceNode(Node):
                 return
             self.estimation.begin(plan, self._initial_s(measurement))
         estimate = self.estimation.step(plan, measurement, now)
+        plan.forget_before(self.estimation.oldest_s(plan) - PLAN_KEPT_BEHIND_S)
         self.last_reason = estimate.reason
         row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
                          float(REASONS.index(estimate.reason)), plan_id(self.receiver.plan)]])
@@ -201,7 +202,7 @@ class PerceptiveReferenceNode(Node):
                                   message=self.last_reason)
         est = self.estimation.estimator
         status.values = [KeyValue(key="reason", value=self.last_reason),
-                         KeyValue(key="plan_samples", value=str(len(self.receiver.plan)))]
+                         KeyValue(key="plan_samples", value=str(self.receiver.plan.end_index))]
         if est is not None:
             status.values.append(KeyValue(key="s_star", value=f"{est.s_star:.4f}"))
         msg = DiagnosticArray(status=[status])

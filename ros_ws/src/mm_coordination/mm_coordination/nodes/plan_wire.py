@@ -54,7 +54,7 @@ LATCHED_QOS = QoSProfile(
 
 
 def plan_chunk_msg(plan: Plan, start: int, stop: int | None = None) -> Float64MultiArray:
-    """Rows ``[start, stop)`` of ``plan`` as one chunk."""
+    """The rows of plan indices ``[start, stop)`` as one chunk."""
     return table_msg(PLAN_FIELDS, plan.to_rows(start, stop), first_row=start)
 
 
@@ -96,12 +96,11 @@ class PlanReceiver:
         fields, rows, first = table_from_msg(msg)
         if tuple(fields) != PLAN_FIELDS:
             raise MessageError("plan chunk: unexpected field list")
-        if first == 0 and len(self.plan) and rows.shape[0] and not np.array_equal(
-            rows[0], self.plan.rows[0]
-        ):
+        row0 = self.plan.first_row
+        if first == 0 and row0 is not None and rows.shape[0] and not np.array_equal(rows[0], row0):
             self.plan = Plan()
             self.generation += 1
-        held = len(self.plan)
+        held = self.plan.end_index
         try:
             added = self.plan.append_rows(rows, start_index=first)
         except PlanError as error:
