@@ -29,3 +29,16 @@ def test_a_minute_of_operator_input_runs_the_same_on_the_plan_window_as_on_the_w
     assert windowed["final_base_pose"] == whole["final_base_pose"]
     assert windowed["final_q_arm"] == whole["final_q_arm"]
     assert windowed["supervisor_faults"] == whole["supervisor_faults"]
+
+
+def test_the_command_writes_its_figures(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    from mm_bringup.cli import main
+
+    out = tmp_path / "shift.json"
+    assert main(["bench-shift", "--hours", "0.005", "--json", str(out)]) == 0
+    import json
+
+    figures = json.loads(out.read_text())
+    assert figures["rows_generated"] > 500 and set(figures["peak_plan_bytes"]) == set(HOLDERS)
+    assert "plan rows generated" in capsys.readouterr().out
+    assert main(["bench-shift", "--hours", "0"]) == 2

@@ -167,6 +167,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
     peaks = {h: 0 for h in HOLDERS}
     minute = _Minute()
     plans, faults = 1, 0
+    rows_of_ended_plans, rows_of_plan = 0, 0
     estimate, estimate_plan = None, math.nan
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
@@ -184,11 +185,13 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             minute.push_us.append((clock() - began) * 1e-3)
             if tick.began:
                 plans += 1
+                rows_of_ended_plans += rows_of_plan
                 copies = {name: Plan() for name in HOLDERS[1:]}
         gen = planning.generator
         if gen is None:
             continue
         plan = gen.plan
+        rows_of_plan = plan.end_index
         if k % chunk_every == 0 or plan.end_index <= 2:  # the chunks reach both readers
             for copy in copies.values():
                 copy.append_rows(plan.to_rows(copy.end_index), start_index=copy.end_index)
@@ -221,7 +224,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             series["cycle_us_median"].append(_median(minute.cycle_us))
             series["estimate_us_median"].append(_median(minute.estimate_us))
             series["push_us_median"].append(_median(minute.push_us))
-            series["rows_generated"].append(plan.end_index)
+            series["rows_generated"].append(rows_of_ended_plans + rows_of_plan)
             for name, held in (("motion_plan", plan), *copies.items()):
                 series[f"{name}_bytes"].append(held.nbytes)
                 series[f"{name}_rows"].append(len(held))
@@ -232,6 +235,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
                       f"cycle {series['cycle_us_median'][-1]:.0f} us, rss {series['rss_bytes'][-1] / 2**20:.1f} MiB",
                       flush=True)
     result = _summary(config, series, peaks, plans, faults, time.perf_counter() - wall0)
+    result["rows_generated"] = rows_of_ended_plans + rows_of_plan
     result["final_base_pose"] = plant.base_pose.tolist()
     result["final_q_arm"] = plant.q_arm.tolist()
     return result
@@ -253,7 +257,6 @@ def _summary(config: ShiftConfig, series: dict[str, list[float]], peaks: dict[st
     return {
         "hours": config.hours, "method": config.method, "seed": config.seed,
         "plans": plans, "supervisor_faults": faults, "wall_s": round(wall_s, 1),
-        "rows_generated": int(series["rows_generated"][-1]) if series["rows_generated"] else 0,
         "peak_plan_bytes": peaks, "compared": rows, "target_ratio": TARGET_RATIO, "series": series,
     }
 
