@@ -15,8 +15,9 @@ a slow pull back toward the starting height and orientation, as a person keeps t
 they can see it. One plan runs the whole shift unless the supervisor ends it (each end is
 counted). Reported per minute of simulated time and compared first minute against last: each
 holder's plan bytes and rows, the process's resident memory, and the median times of the
-control cycle, the estimator update and the generator push. Target: the last minute's figures
-within 10 % of the first minute's. Nothing here asserts on time; the test suite runs a short
+control cycle, the estimator update and the generator push, each beside a floor timed in the same
+minute (:func:`_floor_us`): their ratios hold when the machine's speed swings. Target: the last
+minute's figures within 10 % of the first minute's. Nothing here asserts on time; the test suite runs a short
 shift and checks the held rows (`tests/bringup/test_bench_shift.py`).
 """
 
@@ -128,6 +129,7 @@ class _Minute:
     cycle_us: list[float] = field(default_factory=list)
     estimate_us: list[float] = field(default_factory=list)
     push_us: list[float] = field(default_factory=list)
+    floor_us: list[float] = field(default_factory=list)
 
 
 def _rss_bytes() -> int:
@@ -141,6 +143,20 @@ def _rss_bytes() -> int:
 
 def _median(values: list[float]) -> float:
     return float(np.median(values)) if values else math.nan
+
+
+FLOOR_EVERY = 20  # control cycles between two timings of the floor
+
+
+def _floor_us(model: WholeBodyModel, base_pose: np.ndarray, q_arm: np.ndarray) -> float:
+    """The machine's speed now: the time [us] of the same kind of work as a cycle's (one FK +
+    Jacobian pass through the model, a 6x7 SVD) on fixed inputs, timed between the cycles all
+    minute long. Times swing by half on a shared machine; the cycle's ratio to this floor, taken
+    over the same minute, does not."""
+    began = time.perf_counter_ns()
+    jacobian = model.kinematics(base_pose, q_arm).jacobian_arm_world
+    np.linalg.svd(jacobian, compute_uv=False)
+    return (time.perf_counter_ns() - began) * 1e-3
 
 
 def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
@@ -162,7 +178,8 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
     per_minute = int(round(MINUTE_S / CONTROL_DT_S))
     chunk_every = int(round(CHUNK_PERIOD_S / CONTROL_DT_S))
     series: dict[str, list[float]] = {k: [] for k in (
-        "minute", "rss_bytes", "cycle_us_median", "estimate_us_median", "push_us_median", "rows_generated",
+        "minute", "rss_bytes", "cycle_us_median", "estimate_us_median", "push_us_median", "floor_us_median",
+        "cycle_floor_ratio", "estimate_floor_ratio", "push_floor_ratio", "rows_generated",
         *(f"{h}_bytes" for h in HOLDERS), *(f"{h}_rows" for h in HOLDERS))}
     peaks = {h: 0 for h in HOLDERS}
     minute = _Minute()
@@ -172,6 +189,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
     clock = time.perf_counter_ns
     wall0 = time.perf_counter()
     planning.tick(0.0, plant.base_pose, plant.q_arm)
+    floor_base, floor_q = plant.base_pose.copy(), plant.q_arm.copy()
     for k in range(steps):
         t_now = (k + 1) * CONTROL_DT_S
         gen = planning.generator
@@ -216,6 +234,8 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             faults += 1
             planning.on_fault(plan_id(theirs))
         plant.step(out.command.u_wheels, out.command.qdot_arm, CONTROL_DT_S)
+        if k % FLOOR_EVERY == 0:
+            minute.floor_us.append(_floor_us(model, floor_base, floor_q))
         for name, held in (("motion_plan", plan), *copies.items()):
             peaks[name] = max(peaks[name], held.nbytes)
         if (k + 1) % per_minute == 0:
@@ -224,6 +244,10 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             series["cycle_us_median"].append(_median(minute.cycle_us))
             series["estimate_us_median"].append(_median(minute.estimate_us))
             series["push_us_median"].append(_median(minute.push_us))
+            floor = _median(minute.floor_us)
+            series["floor_us_median"].append(floor)
+            for name in ("cycle", "estimate", "push"):
+                series[f"{name}_floor_ratio"].append(series[f"{name}_us_median"][-1] / floor)
             series["rows_generated"].append(rows_of_ended_plans + rows_of_plan)
             for name, held in (("motion_plan", plan), *copies.items()):
                 series[f"{name}_bytes"].append(held.nbytes)
@@ -244,8 +268,8 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
 def _summary(config: ShiftConfig, series: dict[str, list[float]], peaks: dict[str, int], plans: int,
              faults: int, wall_s: float) -> dict[str, Any]:
     """First minute against last, per figure, with the series."""
-    compared = ["rss_bytes", "cycle_us_median", "estimate_us_median", "push_us_median",
-                *(f"{h}_bytes" for h in HOLDERS)]
+    compared = ["rss_bytes", "cycle_floor_ratio", "estimate_floor_ratio", "push_floor_ratio", "cycle_us_median",
+                "estimate_us_median", "push_us_median", "floor_us_median", *(f"{h}_bytes" for h in HOLDERS)]
     rows = {}
     for key in compared:
         values = series[key]
@@ -279,7 +303,7 @@ def run(args: argparse.Namespace) -> int:
           f"{result['supervisor_faults']} supervisor stop(s)")
     print(f"{'figure':32} {'first minute':>14} {'last minute':>14} {'ratio':>7}  target <= {TARGET_RATIO}")
     for key, row in result["compared"].items():
-        print(f"{key:32} {row['first_minute']:14.1f} {row['last_minute']:14.1f} {row['ratio']:7.3f}")
+        print(f"{key:32} {row['first_minute']:14.2f} {row['last_minute']:14.2f} {row['ratio']:7.3f}")
     for name, peak in result["peak_plan_bytes"].items():
         rows = result["series"][f"{name}_rows"]
         print(f"{name:24} peak plan bytes {peak:10d}, rows held at the minutes: max {max(rows, default=0)}")
