@@ -71,3 +71,17 @@ def test_an_old_plan_of_a_world_restarted_early_goes() -> None:
     receiver = PlanReceiver()
     receiver.add(plan_chunk_msg(_plan(0.5, 20), 0), 0.51)
     assert receiver.forget_old_world(0.2)
+
+
+def test_a_receiver_that_forgot_the_rows_behind_still_knows_its_plan() -> None:
+    """The holders keep a window (Plan.forget_before): a re-sent chunk from row 0 of the same plan
+    adds nothing, one of another plan starts over, and the next chunk continues at its index."""
+    plan, receiver = _plan(0.14, 1000), PlanReceiver()
+    receiver.add(plan_chunk_msg(plan, 0, 900), 0.15)
+    assert receiver.plan.forget_before(0.8) > 0 and receiver.plan.first_index > 0
+    assert receiver.add(plan_chunk_msg(plan, 0, 900), 0.2) == 0  # the history replayed
+    assert receiver.generation == 0 and same_plan(receiver.plan, 0.14)
+    assert receiver.add(plan_chunk_msg(plan, 900), 0.3) == 100
+    assert receiver.plan.end_index == 1000 and receiver.plan.s_end == plan.s_end
+    receiver.add(plan_chunk_msg(_plan(0.9, 5), 0), 0.9)  # motion_plan restarted
+    assert receiver.generation == 1 and len(receiver.plan) == 5 and receiver.plan.first_index == 0
