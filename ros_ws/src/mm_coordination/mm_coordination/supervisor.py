@@ -117,10 +117,12 @@ class Supervisor:
         """Whether no sample of the plan lies within the tube of the EE (position and angle at one sample).
 
         The tracked match (forwards along the plan, as the estimator's) is tried first: it is the
-        nearest in the common case. Only when it is outside does the whole plan decide, as the
-        campaign's ``off_path`` does, so that an EE where no tracker expected it (a reversal
-        beyond the window, a measurement that jumps along the path) is off the path only when it
-        is off every part of it; the tracker then continues from the nearest sample inside.
+        nearest in the common case. Only when it is outside does every row held decide, as the
+        campaign's ``off_path`` decides on the whole plan, so that an EE where no tracker expected
+        it (a reversal beyond the window, a measurement that jumps along the path) is off the path
+        only when it is off every part of it; the tracker then continues from the nearest sample
+        inside. The rows held reach a margin behind the oldest s the cycle reads
+        (``Plan.forget_before``): a part of the path the robot left metres behind no longer counts.
         """
         cfg = self.config
         quat = quat_from_matrix(rotation)
