@@ -26,20 +26,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import psutil
 
 from mm_coordination.control import ControllerConfig
 from mm_coordination.cycle import ControlCycle, ControlCycleConfig
 from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.perceptive import EstimatorConfig
-from mm_coordination.plan import PLAN_KEPT_BEHIND_S, ROW_SIZE, SL_P_EE_W, Plan, plan_id
+from mm_coordination.plan import ROW_SIZE, SL_P_EE_W, Plan, plan_id
 from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.testplant import KinematicPlant, PlantConfig
 
@@ -91,13 +91,11 @@ class HumanShift:
         self._y2 = np.zeros(6)
         # the filter's output spread, so that the typical peak (3 sigma) is the speed asked
         calibrate = np.random.default_rng(config.seed + 1).standard_normal((20000, 6))
-        y1 = np.zeros(6)
-        y2 = np.zeros(6)
         out = np.empty((calibrate.shape[0], 6))
         for k, noise in enumerate(calibrate):
-            y1 = self._a * y1 + (1.0 - self._a) * noise
-            y2 = self._a * y2 + (1.0 - self._a) * y1
-            out[k] = y2
+            out[k] = self._low_pass(noise)
+        self._y1[:] = 0.0
+        self._y2[:] = 0.0
         sigma = out[2000:].std(axis=0)
         peak = np.array([config.linear_mps] * 3 + [config.angular_radps] * 3)
         self._gain = peak / (3.0 * sigma)
@@ -105,18 +103,23 @@ class HumanShift:
         self._pause_until = -math.inf
         self._next_pause = self._rng.exponential(config.pause_every_s)
 
+    def _low_pass(self, noise: np.ndarray) -> np.ndarray:
+        """One step of the second-order low-pass filter on ``noise``; returns its output."""
+        self._y1 = self._a * self._y1 + (1.0 - self._a) * noise
+        self._y2 = self._a * self._y2 + (1.0 - self._a) * self._y1
+        return self._y2
+
     def twist(self, t: float, p_ref: np.ndarray, p_start: np.ndarray, rot_ref: np.ndarray,
               rot_start: np.ndarray) -> np.ndarray:
         """The operator's world-aligned twist at ``t`` [s], given where the EE reference is."""
         cfg = self.config
-        self._y1 = self._a * self._y1 + (1.0 - self._a) * self._rng.standard_normal(6)
-        self._y2 = self._a * self._y2 + (1.0 - self._a) * self._y1
+        filtered = self._low_pass(self._rng.standard_normal(6))
         if t >= self._next_pause:
             self._pause_until = t + self._rng.uniform(*cfg.pause_s)
             self._next_pause = self._pause_until + self._rng.exponential(cfg.pause_every_s)
         if t < self._pause_until:
             return np.zeros(6)
-        twist = self._y2 * self._gain
+        twist = filtered * self._gain
         twist[2] -= cfg.return_gain_per_s * float(p_ref[2] - p_start[2])
         twist[3:] -= cfg.return_gain_per_s * pin.log3(rot_ref @ rot_start.T)
         return np.clip(twist, -self._peak, self._peak)
@@ -130,15 +133,6 @@ class _Minute:
     estimate_us: list[float] = field(default_factory=list)
     push_us: list[float] = field(default_factory=list)
     floor_us: list[float] = field(default_factory=list)
-
-
-def _rss_bytes() -> int:
-    """The process's resident memory now [bytes] (0 where /proc is not there)."""
-    try:
-        with open("/proc/self/statm") as statm:
-            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        return 0
 
 
 def _median(values: list[float]) -> float:
@@ -187,6 +181,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
     rows_of_ended_plans, rows_of_plan = 0, 0
     estimate, estimate_plan = None, math.nan
     clock = time.perf_counter_ns
+    process = psutil.Process()
     wall0 = time.perf_counter()
     planning.tick(0.0, plant.base_pose, plant.q_arm)
     floor_base, floor_q = plant.base_pose.copy(), plant.q_arm.copy()
@@ -221,7 +216,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             estimate = estimation.step(ours, measurement, t_now)
             minute.estimate_us.append((clock() - began) * 1e-3)
             estimate_plan = plan_id(ours)
-            ours.forget_before(estimation.oldest_s(ours) - PLAN_KEPT_BEHIND_S)
+            ours.forget_unread(estimation.oldest_s(ours))
             planning.set_progress(estimate.s_star, estimate_plan)
         theirs = copies["coordination_controller"]
         began = clock()
@@ -229,7 +224,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
         minute.cycle_us.append((clock() - began) * 1e-3)
         if out is None:
             continue
-        theirs.forget_before(control.oldest_s(theirs) - PLAN_KEPT_BEHIND_S)
+        theirs.forget_unread(control.oldest_s(theirs))
         if out.fault:
             faults += 1
             planning.on_fault(plan_id(theirs))
@@ -240,7 +235,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
             peaks[name] = max(peaks[name], held.nbytes)
         if (k + 1) % per_minute == 0:
             series["minute"].append((k + 1) // per_minute)
-            series["rss_bytes"].append(_rss_bytes())
+            series["rss_bytes"].append(process.memory_info().rss)
             series["cycle_us_median"].append(_median(minute.cycle_us))
             series["estimate_us_median"].append(_median(minute.estimate_us))
             series["push_us_median"].append(_median(minute.push_us))

@@ -48,7 +48,7 @@ from mm_coordination.estimation import EstimationCycle
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import Estimate, EstimatorConfig, TravelledDistance
-from mm_coordination.plan import PLAN_KEPT_BEHIND_S, SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
+from mm_coordination.plan import SL_P_EE_W, SL_QUAT_EE_W, Plan, plan_id
 from mm_coordination.planning import PlanningCycle
 from mm_coordination.supervisor import FAULTS
 from mm_coordination.teleop import TeleopFilter
@@ -365,7 +365,7 @@ def _run(scenario: Scenario, method: str, backend: Backend, model: WholeBodyMode
                 if out.fault and plan is not None:  # the controller's state message, as motion_plan takes it
                     planning.on_fault(plan_id(plan))
         if plan is not None:  # what the plan's readers no longer need goes, as in their nodes
-            plan.forget_before(min(estimation.oldest_s(plan), control.oldest_s(plan)) - PLAN_KEPT_BEHIND_S)
+            plan.forget_unread(min(estimation.oldest_s(plan), control.oldest_s(plan)))
         # record (at the state instants)
         if published:
             assert state is not None

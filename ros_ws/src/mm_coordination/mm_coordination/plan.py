@@ -239,6 +239,11 @@ class Plan:
         """Bytes allocated for the rows and their s and t copies."""
         return self._rows.nbytes + self._s.nbytes + self._t.nbytes
 
+    def forget_unread(self, oldest_read_s: float) -> int:
+        """Its readers read nothing before ``oldest_read_s`` [m] any more: forget what lies more
+        than ``PLAN_KEPT_BEHIND_S`` behind it (:meth:`forget_before`); returns the rows forgotten."""
+        return self.forget_before(oldest_read_s - PLAN_KEPT_BEHIND_S)
+
     def forget_before(self, s: float) -> int:
         """No consumer reads the plan behind path parameter ``s`` [m] any more: the rows before the
         segment containing s may go (the segment stays, so the plan at and after s is unchanged).

@@ -122,7 +122,7 @@ class Supervisor:
         it (a reversal beyond the window, a measurement that jumps along the path) is off the path
         only when it is off every part of it; the tracker then continues from the nearest sample
         inside. The rows held reach a margin behind the oldest s the cycle reads
-        (``Plan.forget_before``): a part of the path the robot left metres behind no longer counts.
+        (``Plan.forget_unread``): a part of the path the robot left metres behind no longer counts.
         """
         cfg = self.config
         quat = quat_from_matrix(rotation)

@@ -57,7 +57,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
-from mm_coordination.plan import PLAN_KEPT_BEHIND_S, Plan, plan_id, same_plan
+from mm_coordination.plan import Plan, plan_id, same_plan
 from mm_coordination.safety import warn_discovery
 from mm_coordination.supervisor import FAULTS
 
@@ -279,7 +279,7 @@ class CoordinationControllerNode(Node):
         out = self.cycle.step(plan, self.estimate, self.estimate_plan, self.state.measurement(), now)
         if out is None:
             return
-        plan.forget_before(self.cycle.oldest_s(plan) - PLAN_KEPT_BEHIND_S)
+        plan.forget_unread(self.cycle.oldest_s(plan))
         self.cycles += 1
         if out.command.safe_stop:
             self.zero_cycles += 1

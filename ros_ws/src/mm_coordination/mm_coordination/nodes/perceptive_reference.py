@@ -41,7 +41,7 @@ from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, P
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig
-from mm_coordination.plan import PLAN_KEPT_BEHIND_S, SL_P_EE_W, plan_id, same_plan
+from mm_coordination.plan import SL_P_EE_W, plan_id, same_plan
 
 REFERENCE_TOPIC = "mm/perceptive_reference"
 REFERENCE_FIELDS = ("stamp", "s_star", "s_b", "s_a", "s_plan_end", "reason", "plan_t0")
@@ -190,7 +190,7 @@ class PerceptiveReferenceNode(Node):
                 return
             self.estimation.begin(plan, self._initial_s(measurement))
         estimate = self.estimation.step(plan, measurement, now)
-        plan.forget_before(self.estimation.oldest_s(plan) - PLAN_KEPT_BEHIND_S)
+        plan.forget_unread(self.estimation.oldest_s(plan))
         self.last_reason = estimate.reason
         row = np.array([[now, estimate.s_star, estimate.s_b, estimate.s_a, estimate.s_end,
                          float(REASONS.index(estimate.reason)), plan_id(self.receiver.plan)]])
