@@ -47,6 +47,24 @@ def test_rest_within_1mm_over_2s(fresh) -> None:
     assert np.max(np.abs(s1.q_arm_rad - np.array(P.arm_home))) < 1e-3
 
 
+def test_stopped_base_holds_its_pose_after_a_turn(fresh) -> None:
+    """A drive at a zero target brakes: after a drive and a turn the stopped base stays put.
+
+    Bullet's soft velocity motors at a zero target let it creep at ~0.1 mm/s and ~0.2 mrad/s
+    indefinitely: 1.1 mm and 1.6 mrad over these 8 s before the drive held its sides, 0.25 mm and
+    0.2 mrad with the hold.
+    """
+    fresh.set_base_velocity(0.2, 0.3)
+    fresh.step(2.0)
+    fresh.set_base_velocity(0.0, 0.0)
+    fresh.step(4.0)  # the lag decays and the base slides to rest
+    s0 = fresh.state()
+    fresh.step(8.0)
+    s1 = fresh.state()
+    assert np.linalg.norm(s1.position_base_in_world[:2] - s0.position_base_in_world[:2]) < 5e-4
+    assert abs(s1.yaw_base_in_world - s0.yaw_base_in_world) < 6e-4
+
+
 def test_reset_puts_base_link_at_the_pose(sim) -> None:
     s = sim.reset((1.0, -2.0, 0.7))
     assert s.position_base_in_world[:2] == pytest.approx([1.0, -2.0], abs=2e-3)

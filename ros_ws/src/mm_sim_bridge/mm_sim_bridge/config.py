@@ -39,7 +39,9 @@ class BaseDynamicsConfig:
         velocity_integral_gain_per_s: Integral gain of the drive's wheel-speed loop around Bullet's
             velocity motor [1/s]; real drives have one, and without it the soft Bullet motor
             under contact friction reaches only ~10 % of small targets (0.05 rad/s), so the base
-            would not turn for small yaw commands. 0 disables.
+            would not turn for small yaw commands. At a zero target the same gain holds each
+            side where it stopped (a brake: Bullet's soft motors alone let a stopped base creep).
+            0 disables both.
         velocity_integral_limit_radps: Anti-windup bound of that integral term [rad/s].
         command_slip_factor: chi used by the driver to turn (v, w) into wheel sides [-];
             ``None`` = ``robot_params().slip_factor`` (what a driver tuned for this robot uses).
@@ -120,7 +122,7 @@ class GroundConfig:
     The wheels' collision cylinders are replaced by spheres of the same radius in the simulator
     (Bullet's cylinder-plane contact jitters and costs twice as much); with isotropic friction and
     Bullet's per-direction (pyramid) friction the skid-steer turning slip then emerges from the
-    wheelbase/track geometry: effective chi ~ 1.5 (measured: tests/sim_bridge/test_base.py).
+    wheelbase/track geometry: effective chi ~ 1.5 (measured: tests/sim_bridge/test_pybullet_backend.py).
 
     Attributes:
         wheel_friction: Coulomb friction coefficient wheel-ground, longitudinal [-].

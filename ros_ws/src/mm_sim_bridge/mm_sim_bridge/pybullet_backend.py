@@ -5,9 +5,10 @@ Modelling choices (the numbers are in :mod:`mm_sim_bridge.config`):
 - Base: the URDF's four wheels roll on a ground plane under Bullet's contact friction. Both
   wheels of a side get the same target from :class:`~mm_sim_bridge.base_dynamics.BaseActuator`
   (dead start, delay, first-order lag), tracked by stiff velocity motors limited to the URDF
-  wheel effort. In the simulator only, the wheels collide as spheres of the URDF radius (smooth
+  wheel effort, with a PI loop around them; a side whose target is zero holds where it stopped
+  (a stopped drive brakes). In the simulator only, the wheels collide as spheres of the URDF radius (smooth
   and cheap point contacts); turning slip is not scripted but emerges from friction: the effective
-  track is ~1.5 x the geometric one (chi ~ 1.5, see ``tests/sim_bridge/test_base.py``).
+  track is ~1.5 x the geometric one (chi ~ 1.5, see ``tests/sim_bridge/test_pybullet_backend.py``).
 - Arm: Bullet velocity motors with the URDF joint efforts as *finite* force limits, fed by
   :class:`~mm_sim_bridge.base_dynamics.ArmActuator` (first-order loop, velocity limits, position
   guard). Dynamic rather than kinematic (resetJointState), so an obstacle body really stops it.
@@ -149,6 +150,7 @@ class PyBulletBackend(Backend):
         dt = cfg.actuator_dt_s
         self._base_act = BaseActuator(cfg.base, dt, p.wheel_max_radps)
         self._wheel_integral = [0.0, 0.0, 0.0, 0.0]  # drive PI loop state [rad/s]
+        self._side_hold = [0.0, 0.0]  # the stopped drives' hold, left and right side [rad/s]
         lim = p.arm_limits
         self._arm_act = ArmActuator(cfg.arm, dt, np.array(lim.lower), np.array(lim.upper),
                                     np.array(lim.velocity))
@@ -280,6 +282,7 @@ class PyBulletBackend(Backend):
         self._base_act.reset()
         self._arm_act.reset()
         self._wheel_integral = [0.0, 0.0, 0.0, 0.0]
+        self._side_hold = [0.0, 0.0]
         self.stop()
         self.yaw_bias_radps = 0.0
         self.set_wheel_friction(self.config.ground.wheel_friction)
@@ -310,6 +313,7 @@ class PyBulletBackend(Backend):
         ki = self.config.base.velocity_integral_gain_per_s * dt
         i_max = self.config.base.velocity_integral_limit_radps
         integral = self._wheel_integral
+        hold = self._side_hold
         try:
             for _ in range(n):
                 if odometry and self.schedule.events:
@@ -326,15 +330,27 @@ class PyBulletBackend(Backend):
                 q_ref = np.minimum(np.maximum(self._q_ref, q_arm - max_err), q_arm + max_err)
                 qd_target = self._arm_act.guard(q_arm, qd + kp * (q_ref - q_arm))
                 # The drive's PI wheel-speed loop: integral action on top of Bullet's soft motor.
-                targets = (left, left, right, right)
+                # A side whose target is zero brakes: it holds where it came to rest, the integral
+                # of its mean wheel speed being the angle it has crept since (both wheels of the
+                # side get the same correction; holding each wheel on its own let the front and
+                # rear wheels of a side fight each other through the ground). Without the hold,
+                # Bullet's soft motors let a stopped base creep (0.1 mm/s, 0.2 mrad/s, for ever).
                 wd = self._wheel_qd_list
-                for k in range(4):
-                    if targets[k] == 0.0:
-                        integral[k] = 0.0  # at rest the drive brakes: no creeping integral
+                targets = [left, left, right, right]
+                for side in (0, 1):
+                    a, b = 2 * side, 2 * side + 1
+                    target = targets[a]
+                    if target == 0.0:  # the motion's windup goes; the hold counts from the stop
+                        integral[a] = integral[b] = 0.0
+                        hold[side] = min(i_max, max(-i_max, hold[side] - ki * 0.5 * (wd[a] + wd[b])))
+                        targets[a] = targets[b] = hold[side]
                     else:
-                        integral[k] = min(i_max, max(-i_max, integral[k] + ki * (targets[k] - wd[k])))
-                control(rid, wheel_idx, velocity_control,
-                        targetVelocities=[targets[k] + integral[k] for k in range(4)],
+                        hold[side] = 0.0
+                        integral[a] = min(i_max, max(-i_max, integral[a] + ki * (target - wd[a])))
+                        integral[b] = min(i_max, max(-i_max, integral[b] + ki * (target - wd[b])))
+                        targets[a] = target + integral[a]
+                        targets[b] = target + integral[b]
+                control(rid, wheel_idx, velocity_control, targetVelocities=targets,
                         forces=wheel_forces, physicsClientId=cid)
                 control(rid, arm_idx, velocity_control, targetVelocities=qd_target.tolist(),
                         forces=arm_forces, physicsClientId=cid)
