@@ -104,6 +104,24 @@ def test_base_tolerance_is_measured_from_the_best_match_and_does_not_creep() -> 
     assert 0.5 + tol - 0.005 - 1e-9 <= e.s_b <= 0.5 + tol + 1e-9
 
 
+def test_a_base_off_its_plan_by_more_than_the_tolerance_follows_a_long_still_stretch() -> None:
+    """The plan holds the base still over s in [0.1, 0.6] (three search windows) while the EE moves,
+    then drives it on; the base is 9 mm (L x 0.03 rad) off its plan throughout, more than the
+    tolerance. Its progress crosses the still stretch and follows it when it moves: the search
+    goes along with a tie that carries the progress past the best match, instead of staying a
+    window behind it for good (s_b stuck at 0.29 and s* with it: a deadlock)."""
+    n = 1001
+    s = np.linspace(0.0, 1.0, n)
+    p = np.stack([s, np.zeros(n), np.zeros(n)], axis=1)
+    d = np.where(s < 0.1, s, np.where(s < 0.6, 0.1, s - 0.5))
+    plan = synthetic_plan(p, d=d, theta=np.zeros(n))
+    est = SStarEstimator(plan)  # window 0.15 m of s, base tolerance 5 mm, L = 0.3 m
+    for k in range(0, n, 5):
+        e = update_at(est, float(d[k]), 0.03, p[k])
+        assert e.s_b >= s[k] - 0.01  # never behind where the base is (up to the match's slack)
+    assert e.s_star == pytest.approx(1.0, abs=1e-6)
+
+
 def test_s_star_monotone_when_a_subsystem_goes_back() -> None:
     n = 201
     p = np.stack([np.linspace(0.0, 2.0, n), np.zeros(n), np.zeros(n)], axis=1)

@@ -3,8 +3,9 @@
 ``s_b`` is the base's progress in its plan, ``s_a`` the arm's, ``s* = min(s_b, s_a)``.
 The search avoids the four traps of the method (docs/coordination.md):
 
-1. A bounded window ahead of the previous best match, located by binary search: the cost of one
-   update does not grow with plan length, and a self-intersecting path cannot make it jump. In
+1. A bounded window ahead of the previous best match (never more than half a window behind the
+   progress), located by binary search: the cost of one update does not grow with plan length,
+   and a self-intersecting path cannot make it jump. In
    the window the first stretch of the plan that fits the measurement about as well as the best
    one wins: where the path doubles back on itself (an operator reversal) that is the leg being
    driven, and a subsystem that cut a sharp corner is found past it.
@@ -414,6 +415,14 @@ class SStarEstimator:
         s_b = min(max(self._s_b, s_b), s_end)
         s_a = min(max(self._s_a, s_a), s_end)
         self._s_b, self._s_a = s_b, s_a
+        # The next searches reach half a window past each subsystem's progress: a tie that carried
+        # the progress far past the best match (a base standing where its plan barely moves it)
+        # carries the search with it, or the window stays behind and the match is lost once the
+        # plan moves the base on. Within half a window the seed stays the best match, so a tie
+        # never creeps forward by its own tolerance.
+        behind = 0.5 * cfg.window_ahead_s
+        self._m_b = max(self._m_b, s_b - behind)
+        self._m_a = max(self._m_a, s_a - behind)
         s_star = min(max(self._s_star, min(s_b, s_a)), s_end)  # monotone as they are, never past the end
         self._s_star = s_star
         # stall detection
