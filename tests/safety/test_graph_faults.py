@@ -360,12 +360,17 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     entry = g.nodes[name]
     entry.process.kill()
     entry.process.wait(10)
-    t_kill = probe.clock
+    t_kill, kill_wall = probe.clock, time.time()
     probe.spin_sim(2.5)
     if name in ("perceptive_reference", "coordination_controller"):
-        # s* stale (controller safe state) or no controller (stand-in watchdogs): no command, or zeros
-        recent = [m for t, m in probe.cmd if t >= t_kill + 0.5]
-        assert all(_base(m) <= EPS for m in recent), name
+        # s* stale (controller safe state) or no controller (stand-in watchdogs): no command, or
+        # zeros. Judged by when each command was sent as well as heard: a probe under load hears
+        # of commands sent before the kill late, after its clock has moved on.
+        assert all(math.isfinite(m.sent_wall_s) for _, m in probe.cmd[-5:]), "no source timestamps"
+        moving = [f"heard {t - t_kill:.3f} s, sent {m.sent_wall_s - kill_wall:.3f} s after the kill: "
+                  f"{m.v:.4f} m/s, {m.omega:.4f} rad/s" for t, m in probe.cmd
+                  if t >= t_kill + 0.5 and m.sent_wall_s >= kill_wall + 0.5 and _base(m) > EPS]
+        assert not moving, f"{name}: " + "; ".join(moving[:5])
     g._spawn(entry)  # restart (the launcher's respawn path)
     t_restart = probe.clock
     assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()

@@ -6,9 +6,10 @@ Modelling choices (the numbers are in :mod:`mm_sim_bridge.config`):
   wheels of a side get the same target from :class:`~mm_sim_bridge.base_dynamics.BaseActuator`
   (dead start, delay, first-order lag), tracked by stiff velocity motors limited to the URDF
   wheel effort, with a PI loop around them; a side whose target is zero holds where it stopped
-  (a stopped drive brakes). In the simulator only, the wheels collide as spheres of the URDF radius (smooth
-  and cheap point contacts); turning slip is not scripted but emerges from friction: the effective
-  track is ~1.5 x the geometric one (chi ~ 1.5, see ``tests/sim_bridge/test_pybullet_backend.py``).
+  (a stopped drive brakes). In the simulator only, the wheels collide as spheres of the URDF
+  radius (smooth and cheap point contacts); turning slip is not scripted but emerges from
+  friction: the effective track is ~1.5 x the geometric one (chi ~ 1.5, see
+  ``tests/sim_bridge/test_pybullet_backend.py``).
 - Arm: Bullet velocity motors with the URDF joint efforts as *finite* force limits, fed by
   :class:`~mm_sim_bridge.base_dynamics.ArmActuator` (first-order loop, velocity limits, position
   guard). Dynamic rather than kinematic (resetJointState), so an obstacle body really stops it.
