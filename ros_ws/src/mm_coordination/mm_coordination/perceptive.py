@@ -5,10 +5,10 @@ The search avoids the four traps of the method (docs/coordination.md):
 
 1. A bounded window ahead of the previous best match (never more than half a window behind the
    progress), located by binary search: the cost of one update does not grow with plan length,
-   and a self-intersecting path cannot make it jump. In
-   the window the first stretch of the plan that fits the measurement about as well as the best
-   one wins: where the path doubles back on itself (an operator reversal) that is the leg being
-   driven, and a subsystem that cut a sharp corner is found past it.
+   and a self-intersecting path cannot make it jump. In the window the first stretch of the plan
+   that fits the measurement about as well as the best one wins: where the path doubles back on
+   itself (an operator reversal) that is the leg being driven, and a subsystem that cut a sharp
+   corner is found past it.
 2. Ties: every s whose match is within a tolerance of the best one counts as a tie, and the
    largest wins; for the base, also every s of the window at which it stands within the tolerance
    of the plan. So a subsystem whose plan barely moves it, or which skipped an excursion of the
