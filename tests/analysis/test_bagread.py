@@ -175,3 +175,39 @@ def test_plans_of_operator_stops_are_joined_each_cut_where_the_robot_left_it(tmp
     assert offsets[0] == (1.0, 0.0) and offsets[1][1] == pytest.approx(0.10 + 1e-6)
     out = bagread._perceptive(ref_times, ref_rows, np.array([2.0, 3.0, 6.0]), offsets)
     assert out["s_star"].tolist() == pytest.approx([0.05, 0.095, 0.02 + 0.10 + 1e-6])
+
+
+def test_window_resends_in_a_bag_begin_no_plan_and_unnamed_chunks_still_read(tmp_path) -> None:
+    """motion_plan re-sends its window when a reader matches (the recorder hears each): rows it
+    already has, of the same plan. A recorder that joined mid-plan begins with a window, named by
+    the plan's start, not its first row's t. Bags of chunks without names read as before."""
+    from mm_bringup import bagread
+    from mm_coordination.nodes.convert import table_msg
+    from mm_coordination.nodes.plan_wire import PLAN_FIELDS, plan_chunk_msg
+    from mm_coordination.plan import Plan
+
+    def plan(t0: float, n: int) -> Plan:
+        rows = np.zeros((n, len(PLAN_FIELDS)))
+        rows[:, PLAN_FIELDS.index("s")] = 0.01 * np.arange(n)
+        rows[:, PLAN_FIELDS.index("t")] = t0 + 0.1 * np.arange(n)
+        out = Plan()
+        out.append_rows(rows)
+        return out
+
+    def unnamed(p: Plan, start: int, stop: int | None = None):
+        return bagread._Message(0, table_msg(PLAN_FIELDS, p.to_rows(start, stop), first_row=start))
+
+    def chunk(p: Plan, start: int, stop: int | None = None, window: bool = False):
+        return bagread._Message(0, plan_chunk_msg(p, start, stop, window=window))
+
+    first, second = plan(1.0, 30), plan(5.0, 10)
+    named = [chunk(first, 0, 20), chunk(first, 5, 20, window=True), chunk(first, 20),
+             chunk(first, 12, 30, window=True), chunk(second, 0, 4), chunk(second, 0, 4, window=True),
+             chunk(second, 4)]
+    old = [unnamed(first, 0, 20), unnamed(first, 20), unnamed(second, 0, 4), unnamed(second, 4)]
+    for messages in (named, old):
+        plans = bagread._plans(messages, tmp_path)
+        assert [(name, len(rows)) for name, rows in plans] == [(1.0, 30), (5.0, 10)]
+        assert [row["t"] for row in plans[0][1]] == pytest.approx(1.0 + 0.1 * np.arange(30))
+    late = bagread._plans([chunk(first, 10, 30, window=True), chunk(second, 0)], tmp_path)
+    assert [(name, len(rows)) for name, rows in late] == [(1.0, 20), (5.0, 10)]

@@ -1,7 +1,7 @@
 """A shift in process: the plan's holders forget what their readers passed, and nothing changes.
 
 ``scripts/mm bench-shift`` reports memory and cycle time over hours (a benchmark, not a test);
-this drives one simulated minute of it with the window and again with every row kept.
+this drives two simulated minutes of it with the window and again with every row kept.
 """
 
 from __future__ import annotations
@@ -12,17 +12,16 @@ from mm_bringup.bench_shift import HOLDERS, ShiftConfig, run_shift
 from mm_coordination.plan import Plan
 
 
-def test_a_minute_of_operator_input_runs_the_same_on_the_plan_window_as_on_the_whole_plan(
+def test_minutes_of_operator_input_run_the_same_on_the_plan_window_as_on_the_whole_plan(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    config = ShiftConfig(hours=1.0 / 60.0, seed=3)
+    config = ShiftConfig(hours=2.0 / 60.0, seed=3)  # the writer's window (1 m of s behind s*) needs two
     windowed = run_shift(config)
     monkeypatch.setattr(Plan, "forget_before", lambda self, s: 0)
     whole = run_shift(config)
     generated = windowed["rows_generated"]
-    assert generated == whole["rows_generated"] > 2500
+    assert generated == whole["rows_generated"] > 4000
     held = {name: windowed["series"][f"{name}_rows"][-1] for name in HOLDERS}
-    assert held["motion_plan"] < 300, held  # it keeps only what it has not sent
-    for name in HOLDERS[1:]:
+    for name in HOLDERS:
         assert held[name] < generated - 500, (name, held, generated)  # rows were forgotten
         assert whole["series"][f"{name}_rows"][-1] >= generated - 10
     # the robot did exactly the same: no reader ever needed a row its holder forgot

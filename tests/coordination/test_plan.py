@@ -193,7 +193,7 @@ def test_a_plan_forgets_the_rows_behind_and_keeps_its_indices_name_and_values(mo
         s_probe.append(keep + 0.05)
         assert window.s[0] <= max(keep, 0.0)  # the segment containing s stays
     assert plan_id(window) == name == plan_id(full) and same_plan(window, name)
-    np.testing.assert_array_equal(window.first_row, full.rows[0])
+    assert window.name == full.rows[0, COL_T] == name  # the name outlives row 0
     assert window.end_index == full.end_index == len(full) > 5000
     assert len(window) < 1000 and window.first_index == full.end_index - len(window)
     assert window.nbytes < full.nbytes / 4 and len(gen.plan) <= 600
@@ -209,6 +209,23 @@ def test_a_plan_forgets_the_rows_behind_and_keeps_its_indices_name_and_values(mo
     with pytest.raises(PlanError, match="gap"):
         window.append_rows(full.to_rows(0, 1), start_index=full.end_index + 1)
 
+
+
+def test_a_plan_begun_mid_plan_holds_its_rows_at_their_indices_under_the_name_given(
+        model: WholeBodyModel) -> None:
+    """A reader joining mid-plan never sees row 0: its copy begins at the chunk's index, named."""
+    gen = PlanGenerator(model, t0=3.5)
+    for _ in range(40):
+        gen.push(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.02)
+    joined = Plan(first_index=25, name=plan_id(gen.plan))
+    assert len(joined) == 0 and joined.end_index == 25 and same_plan(joined, 3.5)
+    assert joined.append_rows(gen.plan.to_rows(20), start_index=20) == gen.plan.end_index - 25
+    assert joined.first_index == 25 and plan_id(joined) == 3.5 != joined.rows[0, COL_T]
+    np.testing.assert_array_equal(joined.rows, gen.plan.rows[25:])
+    np.testing.assert_array_equal(joined.at(joined.s[3] + 1e-4).row, gen.plan.at(joined.s[3] + 1e-4).row)
+    with pytest.raises(PlanError, match="name"):
+        Plan(first_index=25)
+    assert math.isnan(plan_id(Plan())) and not same_plan(Plan(), math.nan)
 
 def test_zero_twist_appends_nothing_and_time_reference_holds(model: WholeBodyModel) -> None:
     gen = PlanGenerator(model)

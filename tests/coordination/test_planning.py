@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from mm_coordination.model import WholeBodyModel
-from mm_coordination.planning import PlanningConfig, PlanningCycle
+from mm_coordination.plan import ROW_SIZE, plan_id
+from mm_coordination.planning import WINDOW_BEHIND_S, PlanningConfig, PlanningCycle
 
 DT = 0.02  # s, motion_plan's 50 Hz
 FORWARD = np.array([0.0, 0.07, 0.0, 0.0, 0.0, 0.0])  # m/s, rad/s: EE along world y
@@ -48,3 +49,31 @@ def test_a_silent_teleop_stops_the_plan_and_its_last_twist_never_moves_the_next(
         cycle.tick(t, base, q)
         t = round(t + DT, 6)
     assert cycle.plan.s_end > 0.0
+
+
+def test_the_writer_keeps_the_window_behind_the_s_star_it_heard(model: WholeBodyModel) -> None:
+    """motion_plan holds what a reader (re)joining needs: from WINDOW_BEHIND_S behind the largest
+    s* heard on the plan; every row until an s* of it is heard; an s* of another plan moves nothing."""
+    cycle = PlanningCycle(model)
+    base, q = _robot(model)
+    t, heard = 0.0, []
+    for k in range(6000):  # 2 min of driving, s* heard 0.2 m behind the plan's end
+        cycle.on_twist(FORWARD, "odom", t)
+        cycle.on_operator(True, t)
+        cycle.tick(t, base, q)
+        plan = cycle.plan
+        if k == 1000:
+            assert cycle.forget_unneeded() == 0 and plan.first_index == 0  # no s* yet: all kept
+            cycle.set_progress(plan.s_end, plan_id(plan) + 1.0)  # another plan's
+            assert cycle.forget_unneeded() == 0
+        if k >= 1000:
+            cycle.set_progress(plan.s_end - 0.2, plan_id(plan))
+            heard.append(plan.s_end - 0.2)
+            cycle.forget_unneeded()
+            assert plan.s[0] <= max(max(heard) - WINDOW_BEHIND_S, 0.0)  # the rows from it stay
+        t = round(t + DT, 6)
+    plan = cycle.plan
+    assert plan.s_end > WINDOW_BEHIND_S + 2.0 and plan.first_index > 0
+    needed = len(plan) - int(plan.s.searchsorted(max(heard) - WINDOW_BEHIND_S, side="right")) + 1
+    assert len(plan) <= 2 * needed + 256  # forget_before compacts once the rows behind outnumber the rest
+    assert plan.end_index > 2 * len(plan) and plan.nbytes == (4096 * ROW_SIZE + 2 * 4096) * 8  # never grew

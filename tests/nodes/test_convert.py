@@ -17,6 +17,7 @@ from mm_coordination.nodes.convert import (
     s_to_stamp,
     stamp_to_s,
     table_from_msg,
+    table_label,
     table_msg,
 )
 
@@ -72,6 +73,17 @@ def test_table_round_trip_and_layout_checks() -> None:
     with pytest.raises(MessageError, match="layout"):
         table_from_msg(Float64MultiArray())
 
+
+
+def test_a_table_label_rides_in_a_third_dimension_of_size_one() -> None:
+    msg = table_msg(["s", "t"], np.ones((3, 2)), first_row=4, label="plan_t0=0.25")
+    assert [(d.size, d.stride) for d in msg.layout.dim] == [(3, 6), (2, 2), (1, 1)]
+    fields, decoded, first = table_from_msg(msg)
+    assert fields == ["s", "t"] and decoded.shape == (3, 2) and first == 4
+    assert table_label(msg) == "plan_t0=0.25" and table_label(table_msg(["s"], np.ones((1, 1)))) == ""
+    msg.layout.dim[2].size = 2
+    with pytest.raises(MessageError, match="layout"):
+        table_from_msg(msg)
 
 def test_stamp_round_trip() -> None:
     msg = JointState()

@@ -1,5 +1,6 @@
-"""The plan on the wire: chunks rebuild the plan, a new plan starts over, and after the clock ran
-backwards only the plan of the world before the restart is dropped."""
+"""The plan on the wire: chunks rebuild the plan, a new plan starts over, a reader joining mid-plan
+begins with the window re-sent to it, and after the clock ran backwards only the plan of the world
+before the restart is dropped."""
 
 from __future__ import annotations
 
@@ -8,8 +9,16 @@ import math
 import numpy as np
 import pytest
 
-from mm_coordination.nodes.convert import MessageError
-from mm_coordination.nodes.plan_wire import PlanReceiver, plan_chunk_msg, plan_id, same_plan
+from mm_coordination.nodes.convert import MessageError, table_msg
+from mm_coordination.nodes.plan_wire import (
+    PLAN_FIELDS,
+    PlanReceiver,
+    plan_chunk_msg,
+    plan_id,
+    plan_window_msgs,
+    same_plan,
+    take_chunk,
+)
 from mm_coordination.plan import COL_S, COL_T, ROW_SIZE, Plan
 
 
@@ -85,3 +94,83 @@ def test_a_receiver_that_forgot_the_rows_behind_still_knows_its_plan() -> None:
     assert receiver.plan.end_index == 1000 and receiver.plan.s_end == plan.s_end
     receiver.add(plan_chunk_msg(_plan(0.9, 5), 0), 0.9)  # motion_plan restarted
     assert receiver.generation == 1 and len(receiver.plan) == 5 and receiver.plan.first_index == 0
+
+
+def test_a_reader_joining_mid_plan_drops_the_history_until_the_window_and_rebuilds_from_it() -> None:
+    """The shallow history's chunks start mid-plan (rows 0-599 went out of it); the window resend
+    published on the reader's match comes after them: the copy begins at its first index, named."""
+    plan, receiver = _plan(0.14, 1000), PlanReceiver()
+    assert plan.forget_before(0.6) > 0 and plan.first_index > 0  # the writer's window
+    for start in range(600, 900, 100):  # the history
+        assert receiver.add(plan_chunk_msg(plan, start, start + 100), 18.1) == 0
+    assert receiver.dropped == 3 and receiver.plan.end_index == 0 and math.isnan(plan_id(receiver.plan))
+    resend = plan_window_msgs(plan, 900, max_rows=150)
+    assert len(resend) == -(-(900 - plan.first_index) // 150) > 1
+    assert sum(receiver.add(msg, 18.15) for msg in resend) == 900 - plan.first_index
+    assert receiver.plan.first_index == plan.first_index and receiver.plan.end_index == 900
+    assert same_plan(receiver.plan, 0.14) and receiver.generation == 0 and receiver.dropped == 3
+    np.testing.assert_array_equal(receiver.plan.rows, plan.to_rows(plan.first_index, 900))
+    assert receiver.add(plan_chunk_msg(plan, 900), 20.15) == 100  # the increments continue it
+    # the stand-in restarted: the copy was received on the clock it was stamped on, though its
+    # start (0.14 s) lies nearer the new clock than the time it arrived
+    assert receiver.forget_old_world(0.3)
+
+
+def test_a_window_resend_changes_nothing_for_a_reader_that_holds_the_plan() -> None:
+    """Every reader hears the resend made for another; its own copy, trimmed further ahead than
+    the writer's window begins, stays as it is."""
+    plan, receiver = _plan(0.14, 1000), PlanReceiver()
+    receiver.add(plan_chunk_msg(plan, 0), 0.15)
+    assert receiver.plan.forget_before(0.9) > 0
+    assert plan.forget_before(0.6) > 0 and plan.first_index < receiver.plan.first_index
+    copy, held = receiver.plan, receiver.plan.rows.copy()
+    assert sum(receiver.add(msg, 0.2) for msg in plan_window_msgs(plan, 1000, max_rows=100)) == 0
+    assert receiver.plan is copy and receiver.generation == 0 and receiver.dropped == 0
+    np.testing.assert_array_equal(receiver.plan.rows, held)
+
+
+def test_a_chunk_naming_another_plan_starts_over_even_mid_plan() -> None:
+    receiver = PlanReceiver()
+    receiver.add(plan_chunk_msg(_plan(0.14, 30), 0), 0.15)
+    other = _plan(0.9, 800)
+    assert other.forget_before(0.5) > 0
+    receiver.add(plan_window_msgs(other, 800)[0], 16.0)  # motion_plan restarted; we heard its window
+    assert receiver.generation == 1 and same_plan(receiver.plan, 0.9)
+    assert receiver.plan.first_index == other.first_index > 0
+    receiver.add(plan_chunk_msg(_plan(2.0, 800), 790), 17.0)  # another plan, mid-plan, no window
+    assert receiver.generation == 2 and receiver.plan.end_index == 0 and receiver.dropped == 1
+
+
+def test_chunks_without_a_name_read_as_before() -> None:
+    """Bags recorded before chunks were named: row 0 names the plan, a later chunk continues it."""
+    def unnamed(plan: Plan, start: int, stop: int | None = None):
+        return table_msg(PLAN_FIELDS, plan.to_rows(start, stop), first_row=start)
+
+    plan, receiver = _plan(0.14, 30), PlanReceiver()
+    receiver.add(unnamed(plan, 0, 10), 0.15)
+    assert receiver.add(unnamed(plan, 10), 0.3) == 20 and same_plan(receiver.plan, 0.14)
+    receiver.add(unnamed(_plan(0.9, 5), 0), 0.9)
+    assert receiver.generation == 1 and same_plan(receiver.plan, 0.9)
+    assert PlanReceiver().add(unnamed(plan, 10), 0.3) == 0  # mid-plan, no name: nothing to begin with
+
+
+def test_a_chunk_with_a_foreign_label_is_rejected_and_logged_not_raised() -> None:
+    class Log:
+        def __init__(self) -> None:
+            self.lines: list[tuple[str, str]] = []
+
+        def error(self, text: str, **_: object) -> None:
+            self.lines.append(("error", text))
+
+        def warning(self, text: str, **_: object) -> None:
+            self.lines.append(("warning", text))
+
+    plan, receiver, log = _plan(0.14, 30), PlanReceiver(), Log()
+    bad = table_msg(PLAN_FIELDS, plan.to_rows(0), label="plan_t0=nan")
+    with pytest.raises(MessageError, match="finite"):
+        receiver.add(bad, 0.2)
+    take_chunk(receiver, bad, 0.2, log)
+    take_chunk(receiver, plan_chunk_msg(plan, 10), 0.2, log)
+    assert [level for level, _ in log.lines] == ["error", "warning"] and "1 plan chunk" in log.lines[1][1]
+    take_chunk(receiver, plan_chunk_msg(plan, 0), 0.2, log)
+    assert len(receiver.plan) == 30 and len(log.lines) == 2

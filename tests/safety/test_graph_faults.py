@@ -35,8 +35,10 @@ from std_srvs.srv import SetBool  # noqa: E402
 
 from mm_bringup.graph_config import parse_graph_config  # noqa: E402
 from mm_bringup.launcher import Graph, default_config_path  # noqa: E402
-from mm_coordination.nodes.convert import stamp_to_s, table_from_msg  # noqa: E402
-from mm_coordination.nodes.plan_wire import LATCHED_QOS  # noqa: E402
+from mm_coordination.nodes.convert import stamp_to_s, table_from_msg, table_label  # noqa: E402
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS  # noqa: E402
+from mm_coordination.plan import COL_T  # noqa: E402
+from mm_coordination.plan_chunks import read_chunk_label  # noqa: E402
 from tests.safety.conftest import Probe, node_env, sent_wall_s, status_values  # noqa: E402
 from tests.safety.steady_joy import SteadyJoy  # noqa: E402
 
@@ -371,14 +373,7 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
                   f"{m.v:.4f} m/s, {m.omega:.4f} rad/s" for t, m in probe.cmd
                   if t >= t_kill + 0.5 and m.sent_wall_s >= kill_wall + 0.5 and _base(m) > EPS]
         assert not moving, f"{name}: " + "; ".join(moving[:5])
-    g._spawn(entry)  # restart (the launcher's respawn path)
-    t_restart = probe.clock
-    assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()
-                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0), (
-        f"{name}: no recovery (process alive {entry.alive()}; publishers seen on /cmd_vel "
-        f"{probe.node.count_publishers('/cmd_vel')}, /mm/status {probe.node.count_publishers('/mm/status')}; "
-        f"newest controller status {status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}; "
-        f"Joy source's largest gap {probe.joy.max_gap_s:.3f} s)\n{entry.log_tail()}")
+    t_restart = _restart_and_recover(probe, g, name)
     probe.spin_sim(2.0)
     cmds = [(t, m) for t, m in probe.cmd if t >= t_restart]
     dv, where = _max_slope(cmds)
@@ -415,6 +410,92 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     probe.axes = None
     probe.spin_sim(1.0)
 
+
+
+def _restart_and_recover(probe: GraphProbe, g: Graph, name: str) -> float:
+    """Restart the killed node ``name`` (the launcher's respawn path) and wait until the robot
+    moves on the operator's command again with s* estimated; returns the sim time of the restart."""
+    entry = g.nodes[name]
+    g._spawn(entry)
+    t_restart = probe.clock
+    assert probe.spin_until(lambda: probe.moving(t_restart + 0.2) and entry.alive()
+                            and any(t > t_restart + 0.2 for t, *_ in probe.s_star), 60.0), (
+        f"{name}: no recovery (process alive {entry.alive()}; publishers seen on /cmd_vel "
+        f"{probe.node.count_publishers('/cmd_vel')}, /mm/status {probe.node.count_publishers('/mm/status')}; "
+        f"newest controller status {status_values(probe.ctrl_status[-1]) if probe.ctrl_status else None}; "
+        f"Joy source's largest gap {probe.joy.max_gap_s:.3f} s)\n{entry.log_tail()}")
+    return t_restart
+
+
+class PlanChunks:
+    """Counts the /mm/plan chunks of each plan (by the name each chunk carries) as a reader hears
+    them; window resends apart."""
+
+    def __init__(self, probe: GraphProbe) -> None:
+        self.increments: dict[float, int] = {}
+        self.resends = 0
+        self.last_plan = math.nan
+        self._sub = probe.node.create_subscription(Float64MultiArray, "/mm/plan", self._on_chunk, PLAN_QOS)
+        self._node = probe.node
+
+    def _on_chunk(self, msg: Float64MultiArray) -> None:
+        _, rows, first = table_from_msg(msg)
+        chunk = read_chunk_label(table_label(msg), first, float(rows[0, COL_T]) if len(rows) else math.nan)
+        if chunk.window:
+            self.resends += 1
+        else:
+            self.increments[chunk.name] = self.increments.get(chunk.name, 0) + 1
+        self.last_plan = chunk.name
+
+    def of_last_plan(self) -> int:
+        return self.increments.get(self.last_plan, 0)
+
+    def close(self) -> None:
+        self._node.destroy_subscription(self._sub)
+
+
+@pytest.mark.parametrize("name", ["perceptive_reference", "coordination_controller"])
+def test_case16_a_reader_restarted_deep_in_a_plan_begins_with_the_window_resent(graph, name: str) -> None:
+    """The plan topic keeps only PLAN_QOS.depth chunks: a reader restarted after more went out
+    hears the history start mid-plan, drops it, and begins its copy with the window motion_plan
+    re-sends on its match; the robot goes on along the same plan."""
+    g, probe = graph
+    probe.axes = None  # an operator stop: the drive below is one new plan
+    probe.spin_sim(1.0)
+    chunks = PlanChunks(probe)
+    try:
+        probe.axes, probe.buttons = AHEAD, HELD
+        start = probe.clock
+        while chunks.of_last_plan() <= PLAN_QOS.depth + 20 and probe.clock < start + 60.0:
+            probe.spin_sim(1.0)
+        published = chunks.of_last_plan()
+        plan = chunks.last_plan
+        assert published > PLAN_QOS.depth + 20, f"{published} chunks of the plan in 60 s of driving"
+        _, s_before, plan_before = probe.s_star[-1]
+        entry, planner = g.nodes[name], g.nodes["motion_plan"]
+        planner_log, reader_log = len(planner.log_path.read_text()), len(entry.log_path.read_text())
+        resends = chunks.resends
+        entry.process.kill()
+        entry.process.wait(10)
+        probe.spin_sim(1.0)
+        t_restart = _restart_and_recover(probe, g, name)
+        probe.spin_sim(2.0)
+    finally:
+        chunks.close()
+    log = entry.log_path.read_text()[reader_log:]  # its start after the kill
+    said = planner.log_path.read_text()[planner_log:]
+    same_plan = [s for t, s, p in probe.s_star if t >= t_restart + 0.5 and p == plan_before]
+    print(f"case 16 deep {name}: {published} chunks of plan {plan:.3f} before the restart, "
+          f"{chunks.resends - resends} window resend chunk(s) after; s* {s_before:.3f} -> "
+          f"{min(same_plan, default=math.nan):.3f}..{max(same_plan, default=math.nan):.3f}")
+    assert plan_before == plan, "the drive was not one plan"
+    assert "re-sent in" in said and chunks.resends > resends, f"no window resend\n{planner.log_tail()}"
+    assert "starting mid-plan dropped" in log, f"{name} heard no history starting mid-plan\n{entry.log_tail()}"
+    assert same_plan and min(same_plan) >= s_before - 0.02, f"{name}: s* lost the plan or ran backwards"
+    assert max(same_plan) > s_before + 0.02, f"{name}: the robot did not go on along the plan\n" + _graph_state(g, probe)
+    assert probe.all_finite()
+    probe.axes = None
+    probe.spin_sim(1.0)
 
 def _max_slope(cmds: list[tuple[float, BaseCommand]]) -> tuple[float, str]:
     """The largest linear-speed slope between consecutive /cmd_vel [m/s^2], over the time between

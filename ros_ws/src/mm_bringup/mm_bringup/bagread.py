@@ -404,14 +404,18 @@ def _desired_pose(messages: list[_Message], clock: _Clock, t: np.ndarray) -> np.
     return out
 
 
-def _plans(messages: list[_Message], bag: Path) -> list[list[dict[str, float]]]:
-    """The plans on the topic, in order, each as its rows by index.
+def _plans(messages: list[_Message], bag: Path) -> list[tuple[float, list[dict[str, float]]]]:
+    """The plans on the topic, in order, each as its name and its rows by index.
 
-    A chunk at index 0 whose first row differs from the plan held begins a new plan (an operator
-    stop, a restart of motion_plan or of the stand-in), as in the nodes' PlanReceiver; re-sent
-    chunks of the same plan replace its rows.
+    A chunk naming another plan than the last begins a new plan (an operator stop, a restart of
+    motion_plan or of the stand-in), as in the nodes' PlanReceiver (chunks without a name, from
+    bags recorded before chunks were named: a chunk at index 0 is named by its first row, a later
+    one continues the last plan); re-sent rows (window resends, replayed history) replace the
+    same rows of the same plan.
     """
-    plans: list[dict[int, dict[str, float]]] = []
+    from mm_coordination.plan_chunks import read_chunk_label
+
+    plans: list[tuple[float, dict[int, dict[str, float]]]] = []
     skipped = 0
     for m in messages:
         layout = m.msg.layout
@@ -424,19 +428,29 @@ def _plans(messages: list[_Message], bag: Path) -> list[list[dict[str, float]]]:
         if len(labels) != n_cols or data.size < n_rows * n_cols:
             skipped += 1
             continue
+        if not n_rows:
+            continue
         table = data[: n_rows * n_cols].reshape(n_rows, n_cols)
         first = int(layout.data_offset)
-        if not plans or (first == 0 and n_rows and 0 in plans[-1]
-                         and list(plans[-1][0].values()) != table[0].tolist()):
-            plans.append({})
+        try:
+            name = read_chunk_label(layout.dim[2].label if len(layout.dim) > 2 else "", first,
+                                    float(table[0, labels.index("t")]) if "t" in labels else math.nan).name
+        except ValueError:
+            skipped += 1
+            continue
+        if not plans or (not math.isnan(name) and abs(name - plans[-1][0]) > 1e-9):
+            plans.append((name, {}))
+        rows = plans[-1][1]
         for r in range(n_rows):
-            plans[-1][first + r] = dict(zip(labels, table[r]))
+            rows[first + r] = dict(zip(labels, table[r]))
     if skipped:
         print(f"mm analyze: {bag}: skipped {skipped} malformed {PLAN_TOPIC} chunk(s)", file=sys.stderr)
-    return [[rows[i] for i in sorted(rows)] for rows in plans if rows]
+    ordered = [(name, [rows[i] for i in sorted(rows)]) for name, rows in plans if rows]
+    return [(name if math.isfinite(name) else _plan_name(rows), rows) for name, rows in ordered]
 
 
 def _plan_name(rows: list[dict[str, float]]) -> float:
+    """An unnamed plan's name: the ``t`` of its first row recorded."""
     return float(rows[0].get("t", math.nan))
 
 
@@ -458,11 +472,11 @@ def _plan(messages: list[_Message], bag: Path, reached: dict[float, float]
               "their path joined, each cut where the robot left it", file=sys.stderr)
     needed = ("s", "t", *_PLAN_POSE_FIELDS)
     tables = []
-    for ordered in plans:
+    for plan_name, ordered in plans:
         missing = sorted({name for row in ordered for name in needed if name not in row})
         if missing:
             raise BagReadError(f"{bag}: topic {PLAN_TOPIC} lacks the field(s) {missing}")
-        tables.append((_plan_name(ordered), np.array([[row[name] for name in needed] for row in ordered])))
+        tables.append((plan_name, np.array([[row[name] for name in needed] for row in ordered])))
     table, offsets = join_plans(tables, reached)
     if table.shape[0] < 2:
         raise BagReadError(f"{bag}: topic {PLAN_TOPIC} holds fewer than 2 plan rows")

@@ -6,7 +6,8 @@ time however long the session is: each holder keeps only the window its readers 
 drives the nodes' own cycles in process for hours of simulated time on the kinematic test plant,
 with the three plan holders of the graph kept apart as the graph keeps them:
 
-- ``motion_plan``: the generator's plan, whose rows go out in chunks every ``CHUNK_PERIOD_S``;
+- ``motion_plan``: the generator's plan, whose rows go out in chunks every ``CHUNK_PERIOD_S``; it
+  keeps the window behind the s* it hears that it re-sends to a reader joining mid-plan;
 - ``perceptive_reference``: its copy, rebuilt from those chunks, read by the s* estimator;
 - ``coordination_controller``: its copy, read by the control cycle and its supervisor.
 
@@ -208,7 +209,7 @@ def run_shift(config: ShiftConfig, model: WholeBodyModel | None = None,
         if k % chunk_every == 0 or plan.end_index <= 2:  # the chunks reach both readers
             for copy in copies.values():
                 copy.append_rows(plan.to_rows(copy.end_index), start_index=copy.end_index)
-            plan.forget_before(plan.s_end)  # motion_plan keeps only what it has not sent
+            planning.forget_unneeded()  # motion_plan keeps the window a (re)joining reader needs
         measurement = plant.measure()._replace(t=t_now)
         ours = copies["perceptive_reference"]
         if k % PLAN_EVERY == 0 and len(ours):

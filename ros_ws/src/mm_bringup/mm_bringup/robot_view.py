@@ -30,7 +30,7 @@ from mm_coordination.nodes.convert import MessageError
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.lifecycle import on_time_reset, spin_node
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.plan_wire import PLAN_QOS, PLAN_TOPIC, PlanReceiver, take_chunk
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.plan import SL_P_EE_W
 
@@ -83,10 +83,7 @@ class RobotViewNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_plan(self, msg: Float64MultiArray) -> None:
-        try:
-            self.receiver.add(msg, self.now_s())
-        except MessageError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+        take_chunk(self.receiver, msg, self.now_s(), self.get_logger())
 
     def on_joints(self, msg: JointState) -> None:
         try:

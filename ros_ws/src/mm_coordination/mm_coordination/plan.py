@@ -200,18 +200,28 @@ class Plan:
     valid when rows are forgotten; ``first_index`` is the index of the first row held, and
     :attr:`rows`, :attr:`s`, :attr:`t`, ``len()`` and :meth:`segment_at` see the rows held.
 
+    A plan is named by its start time (:attr:`name`, the ``t`` of row 0). A copy rebuilt by a
+    reader that joined mid-plan never sees row 0: it begins at ``first_index`` and is told the name.
+
     Args:
         capacity: Initial number of rows allocated (grows by doubling).
+        first_index: Plan index of the first row to be appended (0: the plan from its start).
+        name: The plan's name [s]; required when ``first_index`` > 0, else taken from row 0.
+
+    Raises:
+        PlanError: a plan begun past row 0 without a (finite) name.
     """
 
-    def __init__(self, capacity: int = 1024) -> None:
+    def __init__(self, capacity: int = 1024, first_index: int = 0, name: float = math.nan) -> None:
+        if first_index < 0 or (first_index > 0 and not math.isfinite(name)):
+            raise PlanError(f"a plan begun at row {first_index} needs a first index >= 0 and a finite name")
         capacity = max(int(capacity), 2)
         self._rows = np.empty((capacity, ROW_SIZE))
         self._s = np.empty(capacity)  # contiguous copies for binary search
         self._t = np.empty(capacity)
         self._n = 0
-        self._dropped = 0  # rows forgotten at the front
-        self._first_row: np.ndarray | None = None  # row 0, which names the plan
+        self._dropped = int(first_index)  # rows forgotten at the front (or never seen)
+        self._name = float(name)
         self._out = np.empty(ROW_SIZE)
 
     # ----------------------------------------------------------------- storage
@@ -230,9 +240,9 @@ class Plan:
         return self._dropped + self._n
 
     @property
-    def first_row(self) -> np.ndarray | None:
-        """A copy of row 0, held even when it is forgotten (None for an empty plan)."""
-        return None if self._first_row is None else self._first_row.copy()
+    def name(self) -> float:
+        """The plan's name, its start time [s], known when row 0 is gone (NaN: none given, no row yet)."""
+        return self._name
 
     @property
     def nbytes(self) -> int:
@@ -325,8 +335,8 @@ class Plan:
         self._s[n] = s
         self._t[n] = row[COL_T]
         self._n = n + 1
-        if self._first_row is None:
-            self._first_row = self._rows[0].copy()
+        if math.isnan(self._name):
+            self._name = float(self._t[0])
 
     def append_rows(self, rows: np.ndarray, start_index: int | None = None) -> int:
         """Append a block of samples, e.g. a chunk received from the plan topic.
@@ -368,8 +378,8 @@ class Plan:
         self._s[self._n : self._n + k] = s
         self._t[self._n : self._n + k] = block[:, COL_T]
         self._n += k
-        if self._first_row is None:
-            self._first_row = self._rows[0].copy()
+        if math.isnan(self._name):
+            self._name = float(self._t[0])
         return k
 
     def to_rows(self, start: int | None = None, stop: int | None = None) -> np.ndarray:
@@ -556,19 +566,17 @@ class PlanConfig:
 
 
 def plan_id(plan: Plan) -> float:
-    """The plan's name: its start time, the ``t`` of its row 0 [s] (NaN for an empty plan).
+    """The plan's name: its start time, the ``t`` of its row 0 [s] (NaN for an empty plan not yet named).
 
     An s* estimate carries the name of the plan it was measured on, so that no node applies an s*
     of one plan to another (a new plan after an operator stop or a restart begins at s = 0 again).
     """
-    first = plan._first_row
-    return float(first[COL_T]) if first is not None else math.nan
+    return plan.name
 
 
 def same_plan(plan: Plan, name: float) -> bool:
     """Whether ``name`` (an estimate's ``plan_t0``) names ``plan``."""
-    first = plan._first_row
-    return first is not None and abs(float(first[COL_T]) - name) <= 1e-9
+    return abs(plan.name - name) <= 1e-9
 
 
 def integrate_base_pose(base_pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:

@@ -11,7 +11,9 @@ in-process runner do the same thing:
   ``limit_backlog`` (the perceptive methods wait; the time-indexed baseline does not);
 - an operator stop (:mod:`mm_coordination.operator`) ends the plan at the robot: the next tick
   begins a new plan there, so the backlog is never driven, not even later; the twist held at the
-  stop is dropped, so the new plan does not move until the operator commands again.
+  stop is dropped, so the new plan does not move until the operator commands again;
+- the plan held is a window (:meth:`PlanningCycle.forget_unneeded`): the rows from
+  ``WINDOW_BEHIND_S`` behind the largest s* heard on it, all that a reader (re)joining it needs.
 
 Times are seconds on the caller's clock (sim time under the stand-in).
 """
@@ -26,12 +28,19 @@ import numpy as np
 
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.operator import OperatorWatch
-from mm_coordination.plan import Plan, PlanConfig, PlanGenerator, PushResult, plan_id, same_plan
+from mm_coordination.plan import (
+    PLAN_KEPT_BEHIND_S, Plan, PlanConfig, PlanGenerator, PushResult, plan_id, same_plan,
+)
 
-__all__ = ["PlanTick", "PlanningConfig", "PlanningCycle", "TWIST_FRAMES"]
+__all__ = ["PlanTick", "PlanningConfig", "PlanningCycle", "TWIST_FRAMES", "WINDOW_BEHIND_S"]
 
 #: Frames an operator twist may be expressed in: the world (odom) or the tool (the EE link).
 TWIST_FRAMES = ("odom", "ee_link")
+#: The writer's window reaches this far behind the largest s* it heard [m of s]: a reader that
+#: (re)joins resumes at an s* behind that one by at most the latency of the word it resumes from
+#: (the controller's last s*, every 0.2 s: centimetres at the plan's speeds), and keeps
+#: ``PLAN_KEPT_BEHIND_S`` behind what it reads; 0.5 m of s of margin on top.
+WINDOW_BEHIND_S = PLAN_KEPT_BEHIND_S + 0.5
 
 
 @dataclass(frozen=True)
@@ -112,6 +121,7 @@ class PlanningCycle:
         if self.generator is not None:
             self.retired_plan = plan_id(self.generator.plan)
         self.generator = None
+        self.s_star_heard = -math.inf  # the largest s* heard on the plan held [m]
         self._t_last_push: float | None = None
 
     # ----------------------------------------------------------------- inputs
@@ -136,8 +146,19 @@ class PlanningCycle:
     def set_progress(self, s_star: float, plan_name: float) -> None:
         """The robot's progress s* [m] on the plan named ``plan_name``; other plans' s* are ignored."""
         gen = self.generator
-        if gen is not None and self.config.limit_backlog and same_plan(gen.plan, plan_name):
+        if gen is None or not same_plan(gen.plan, plan_name) or not math.isfinite(s_star):
+            return
+        self.s_star_heard = max(self.s_star_heard, min(float(s_star), gen.plan.s_end))
+        if self.config.limit_backlog:
             gen.set_progress(s_star)
+
+    def forget_unneeded(self) -> int:
+        """Forget the rows of the plan held that no reader, not even one (re)joining now, needs:
+        those more than ``WINDOW_BEHIND_S`` behind the largest s* heard on it (every row stays
+        before the first s*). Call it once the rows are sent; returns the rows forgotten."""
+        if self.generator is None:
+            return 0
+        return self.generator.plan.forget_before(self.s_star_heard - WINDOW_BEHIND_S)
 
     def on_fault(self, plan_name: float) -> str:
         """The controller's supervisor faulted on the plan named ``plan_name``: if that is the plan

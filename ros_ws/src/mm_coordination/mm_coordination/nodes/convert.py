@@ -111,11 +111,13 @@ def pose_msg(position: np.ndarray, quaternion_xyzw: np.ndarray, frame_id: str, s
     return msg
 
 
-def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0) -> Float64MultiArray:
+def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0, label: str = "") -> Float64MultiArray:
     """Encode a table as Float64MultiArray (the plan and perceptive-reference encoding).
 
     Layout: dim[0] = ("rows", n, n*m), dim[1] = (comma-separated field names, m, m), row-major data,
     ``data_offset`` = index of the first row in the whole table (so receivers can de-duplicate).
+    A non-empty ``label`` (what the table is, e.g. which plan) goes in a third dimension of size 1,
+    (label, 1, 1): the shape (n, m, 1) still describes the data, so generic readers are unaffected.
     """
     rows = np.atleast_2d(np.asarray(rows, dtype=float))
     n, m = rows.shape
@@ -126,22 +128,32 @@ def table_msg(fields: Sequence[str], rows: np.ndarray, first_row: int = 0) -> Fl
         MultiArrayDimension(label="rows", size=n, stride=n * m),
         MultiArrayDimension(label=",".join(fields), size=m, stride=m),
     ]
+    if label:
+        msg.layout.dim.append(MultiArrayDimension(label=label, size=1, stride=1))
     msg.layout.data_offset = int(first_row)
     msg.data = rows.ravel().tolist()
     return msg
 
 
 def table_from_msg(msg: Float64MultiArray) -> tuple[list[str], np.ndarray, int]:
-    """Decode ``table_msg``: (field names, rows (n, m), index of the first row).
+    """Decode ``table_msg``: (field names, rows (n, m), index of the first row); see
+    :func:`table_label` for its label.
 
     Raises:
         MessageError: the layout does not describe the data.
     """
-    if len(msg.layout.dim) != 2 or msg.layout.dim[0].label != "rows":
-        raise MessageError("table: layout must be [rows, fields]")
-    fields = msg.layout.dim[1].label.split(",")
-    n, m = int(msg.layout.dim[0].size), int(msg.layout.dim[1].size)
+    dims = msg.layout.dim
+    if len(dims) not in (2, 3) or dims[0].label != "rows" or (len(dims) == 3 and int(dims[2].size) != 1):
+        raise MessageError("table: layout must be [rows, fields] or [rows, fields, label of size 1]")
+    fields = dims[1].label.split(",")
+    n, m = int(dims[0].size), int(dims[1].size)
     if m != len(fields) or len(msg.data) != n * m:
         raise MessageError(f"table: {len(msg.data)} values do not fill {n} x {m} ({len(fields)} names)")
     rows = np.asarray(msg.data, dtype=float).reshape(n, m)
     return fields, rows, int(msg.layout.data_offset)
+
+
+def table_label(msg: Float64MultiArray) -> str:
+    """The label ``table_msg`` gave the table ('' for none)."""
+    dims = msg.layout.dim
+    return dims[2].label if len(dims) == 3 else ""

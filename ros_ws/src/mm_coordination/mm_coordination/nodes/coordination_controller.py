@@ -53,7 +53,7 @@ from mm_coordination.nodes.convert import (
 )
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, take_chunk
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.path import quat_from_matrix
 from mm_coordination.perceptive import REASONS, Estimate
@@ -222,10 +222,7 @@ class CoordinationControllerNode(Node):
 
     # ---------------------------------------------------------------- inputs
     def on_plan(self, msg: Float64MultiArray) -> None:
-        try:
-            self.receiver.add(msg, self.now_s())
-        except MessageError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+        take_chunk(self.receiver, msg, self.now_s(), self.get_logger())
 
     def on_reference(self, msg: Float64MultiArray) -> None:
         try:

@@ -3,8 +3,11 @@
 Subscribes ``/mm/ee_twist_desired`` (TwistStamped from spaceball_teleop), ``/joint_states`` and
 ``/odom`` (the plan starts at the measured robot) and ``/mm/perceptive_reference`` (the robot's
 progress s*, which bounds the backlog). Publishes the plan on ``/mm/plan`` in chunks (see
-plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. A twist older than
-``twist_timeout_s`` counts as zero: the plan waits, it never extrapolates a stale command.
+plan_wire) and a diagnostic status on ``/mm/motion_plan/status``. It holds only the window of
+the plan a reader may still need (from ``planning.WINDOW_BEHIND_S`` behind the s* heard) and
+re-sends it whenever a reader matches: a reader (re)started mid-plan begins its copy with it. A
+twist older than ``twist_timeout_s`` counts as zero: the plan waits, it never extrapolates a
+stale command.
 
 Operator stop (mm_coordination.operator): when ``/mm/teleop/active`` (std_msgs/Bool from
 spaceball_teleop) turns false or stale, the plan ends at the robot: a new plan begins there and
@@ -23,6 +26,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -33,7 +37,7 @@ from mm_coordination.nodes.lifecycle import on_time_reset, received_on_clock, sp
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, plan_window_msgs
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.safety import warn_discovery
@@ -82,7 +86,9 @@ class MotionPlanNode(Node):
         ))
         self.start_over()
         self.time_reset = on_time_reset(self, self.start_over)
-        self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS)
+        self.plan_pub = self.create_publisher(Float64MultiArray, PLAN_TOPIC, PLAN_QOS, event_callbacks=(
+            PublisherEventCallbacks(matched=self.on_reader_matched)))
+        self.window_resends = 0
         self.status_pub = StatusPublisher(self, "mm/motion_plan/status")
         self.create_subscription(TwistStamped, "mm/ee_twist_desired", self.on_twist, 10)
         self.create_subscription(Bool, "mm/teleop/active", self.on_operator, 10)
@@ -147,6 +153,19 @@ class MotionPlanNode(Node):
         # plan's s* arrives until perceptive_reference has taken the new plan).
         self.planning.set_progress(s_star, plan_t0)
 
+    def on_reader_matched(self, status: QoSPublisherMatchedInfo) -> None:
+        """A reader matched: re-send the window held (the rows already published), which it may
+        begin its copy with; the readers that hold them skip them."""
+        gen = self.planning.generator
+        if status.current_count_change <= 0 or gen is None or not self.published_rows:
+            return
+        chunks = plan_window_msgs(gen.plan, self.published_rows)
+        for chunk in chunks:
+            self.plan_pub.publish(chunk)
+        self.window_resends += 1
+        self.get_logger().info(f"a plan reader matched: rows {gen.plan.first_index}-{self.published_rows - 1} "
+                               f"re-sent in {len(chunks)} window chunk(s)")
+
     def on_controller_state(self, msg: Float64MultiArray) -> None:
         try:
             fields, rows, _ = table_from_msg(msg)
@@ -185,9 +204,9 @@ class MotionPlanNode(Node):
             self.plan_pub.publish(plan_chunk_msg(gen.plan, self.published_rows, n))
             self.published_rows = n
             self.t_last_chunk = now
-            # Every row is out: the plan's readers hold their copies and late joiners get the
-            # topic's history; the generator itself needs only the last row.
-            gen.plan.forget_before(gen.plan.s_end)
+            # Every row is out: the readers hold their copies; a reader (re)joining gets the
+            # window re-sent on its match, so the rows behind it go.
+            self.planning.forget_unneeded()
 
     def publish_status(self) -> None:
         status = DiagnosticStatus(name="mm/motion_plan", hardware_id="mm")
@@ -204,6 +223,7 @@ class MotionPlanNode(Node):
             values.update(
                 samples=str(gen.plan.end_index), s_end=f"{gen.plan.s_end:.4f}", backlog_s=f"{gen.backlog_s:.4f}",
                 refused=str(gen.refused_count), holding=str(gen.holding).lower(),
+                rows_held=str(len(gen.plan)), window_resends=str(self.window_resends),
             )
         values["operator_stops"] = str(self.planning.operator.stops)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

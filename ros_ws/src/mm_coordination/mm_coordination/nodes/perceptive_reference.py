@@ -1,9 +1,10 @@
 """perceptive_reference node: measured outputs + plan → s_b, s_a and s* (eq. 15).
 
-Subscribes ``/mm/plan`` (transient-local: a restarted node gets the whole plan), ``/joint_states``
-and ``/odom``. Publishes ``/mm/perceptive_reference`` (std_msgs/Float64MultiArray, one row with the
-fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the plan the s* belongs to) and
-``/mm/perceptive_reference/status`` (diagnostics, with the waiting reason in words).
+Subscribes ``/mm/plan`` (a restarted node gets the window of the plan motion_plan re-sends on a
+match, see plan_wire), ``/joint_states`` and ``/odom``. Publishes ``/mm/perceptive_reference``
+(std_msgs/Float64MultiArray, one row with the fields ``REFERENCE_FIELDS``, ``plan_t0`` naming the
+plan the s* belongs to) and ``/mm/perceptive_reference/status`` (diagnostics, with the waiting
+reason in words).
 
 Restart: a transient-local sample dies with its writer, so a restarted node cannot read its own
 last s*. It resumes from the last s* the controller received (``mm/controller/last_s_star``, a
@@ -11,7 +12,7 @@ latched labelled row ``s_star, s_star_plan_t0, plan_t0, plan_samples``). Joining
 it waits for that word however long discovery takes: s* is the controller's input, so while no
 controller speaks nothing needs it, and a time limit only races discovery on a loaded machine (it
 gave up before the word came in stress runs). When the controller's word holds no s* for the plan
-(the controller restarted too), s* is recomputed from the measured EE over the whole plan. A plan
+(the controller restarted too), s* is recomputed from the measured EE over the rows held. A plan
 that begins after the node's clock (no ``/clock`` received yet) waits for the clock. When the clock
 runs backwards (the stand-in restarted), the node starts over as at start-up and estimates along
 the new plan.
@@ -37,7 +38,7 @@ from mm_coordination.nodes.convert import MessageError, table_from_msg, table_ms
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
 from mm_coordination.estimation import EstimationCycle
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver
+from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, PlanReceiver, take_chunk
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.safety import warn_discovery
 from mm_coordination.perceptive import REASONS, EstimatorConfig
@@ -99,10 +100,7 @@ class PerceptiveReferenceNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_plan(self, msg: Float64MultiArray) -> None:
-        try:
-            self.receiver.add(msg, self.now_s())
-        except MessageError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+        take_chunk(self.receiver, msg, self.now_s(), self.get_logger())
 
     def on_last_s_star(self, msg: Float64MultiArray) -> None:
         """The controller's last s* and the plan it holds (NaN s*: it has none yet)."""
@@ -148,7 +146,7 @@ class PerceptiveReferenceNode(Node):
     def _initial_s(self, measurement) -> float:
         """Where the estimate of the plan held begins [m of s]: 0 for a fresh plan; the controller's
         last s* when joining a plan under way (this node restarted); else s* recomputed once from
-        the measured EE over the whole plan."""
+        the measured EE over the rows held."""
         plan = self.receiver.plan
         if self.resume is not None and same_plan(plan, self.resume[0]):
             s0 = min(self.resume[1], plan.s_end)
@@ -183,8 +181,8 @@ class PerceptiveReferenceNode(Node):
             return
         if not self.estimation.holds(plan):
             # Joining a plan under way (a restart): wait for the controller's word and for the
-            # whole plan (its history arrives in a burst, so its length says nothing yet; its age
-            # does). A fresh plan starts at s* = 0: nobody's word.
+            # rows up to it (the window arrives in a burst, so its length says nothing yet; its
+            # age does). A fresh plan starts at s* = 0: nobody's word.
             if self._joining(plan, now) and not self._ready_to_join(plan):
                 self.last_reason = "waiting_for_resume"
                 return
