@@ -4,7 +4,9 @@ Encoding (standard messages only): std_msgs/Float64MultiArray (``convert.table_m
 ``layout.dim[0]`` = ("rows", k), ``layout.dim[1]`` = (the comma-separated ``PLAN_FIELDS``,
 ROW_SIZE), ``layout.dim[2]`` = (the plan's name, 1) (:mod:`mm_coordination.plan_chunks`:
 ``plan_t0=<t0>``, ``;window`` on a window resend), ``data_offset`` = plan index of the chunk's
-first row. A plan is named by its start time (``plan_id``, the ``t`` of row 0); the s* estimate
+first row. Every chunk names its plan because a reader joining mid-plan never sees row 0; the
+name is a label, not a data column, so the rows stay the plan's table and the name reads back
+exactly. A plan is named by its start time (``plan_id``, the ``t`` of row 0); the s* estimate
 carries the name of the plan it was measured against, so a node never applies an s* of an old
 plan to a new one (after a motion_plan restart the old s* would index the new plan metres too far).
 
@@ -18,8 +20,10 @@ history (chunks that may start mid-plan with rows missing before them), then its
 The receiver's rules: a chunk naming another plan than the one held starts over (a new plan: an
 operator stop, a restart of motion_plan); an empty receiver begins its copy only with a chunk at
 index 0 or a window chunk, which both hold every row a reader can need (the window reaches behind
-s*), and drops (counts) any other chunk until one arrives; rows already held are skipped, also
-from a chunk that starts before the first row held; a gap after the rows held is an error.
+s*), and drops (counts) any other chunk until one arrives: a history chunk may start ahead of s*
+(the rows before it overwritten), and a copy begun there would lack the rows the robot is on.
+Rows already held are skipped, also from a chunk that starts before the first row held; a gap
+after the rows held is an error.
 """
 
 from __future__ import annotations
