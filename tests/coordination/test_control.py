@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_coordination.control import ControllerConfig, Measurement, PerceptiveController, dls_solve, make_controller
+from mm_coordination.control import Command, ControllerConfig, Measurement, PerceptiveController, dls_solve, make_controller
 from mm_coordination.model import WholeBodyModel
 from mm_coordination.perceptive import Estimate
 from mm_coordination.plan import (COL_D, COL_SDOT, COL_T, SL_BASE, SL_Q_ARM, SL_TWIST_EE_W, SL_V_W, Plan,
@@ -18,13 +18,18 @@ def model() -> WholeBodyModel:
     return WholeBodyModel()
 
 
-@pytest.fixture(scope="module")
-def plan(model: WholeBodyModel) -> Plan:
+def ramped_plan(model: WholeBodyModel, twist: tuple[float, ...]) -> Plan:
+    """3 s of plan for an EE twist reached over its first 0.3 s."""
     gen = PlanGenerator(model)
     for k in range(300):
-        gen.push(np.array([0.0, 0.1 * min(k / 30.0, 1.0), 0.0, 0.0, 0.0, 0.05]), 0.01)
+        gen.push(np.asarray(twist) * min(k / 30.0, 1.0), 0.01)
         gen.set_progress(gen.plan.s_end)
     return gen.plan
+
+
+@pytest.fixture(scope="module")
+def plan(model: WholeBodyModel) -> Plan:
+    return ramped_plan(model, (0.0, 0.1, 0.0, 0.0, 0.0, 0.05))
 
 
 def measurement_at(plan: Plan, i: int, t: float | None = None, offset: float = 0.0) -> Measurement:
@@ -188,9 +193,17 @@ def test_governor_holds_within_lead_and_resumes(model: WholeBodyModel, plan: Pla
     assert cmd.s_ref > refs[-1]  # released: moves on by itself
 
 
-def test_lead_shrinks_to_lead_blocked_while_the_slower_subsystem_does_not_move(model: WholeBodyModel, plan: Plan) -> None:
+@pytest.fixture(scope="module")
+def forward_plan(model: WholeBodyModel) -> Plan:
+    """The EE driven straight ahead of the base: the plan drives the base forward."""
+    return ramped_plan(model, (0.1, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+
+def test_lead_shrinks_to_lead_blocked_while_the_slower_subsystem_does_not_move(model: WholeBodyModel,
+                                                                               forward_plan: Plan) -> None:
     """s* frozen in both runs; a base that moves as its plan asks (a lag) lets the reference lead by
     up to lead_max_s, a base that does not move at all (a wall) holds it within lead_blocked_s."""
+    plan = forward_plan
     cfg = ControllerConfig(lead_max_s=0.02, lead_ramp_s=0.01, lead_blocked_s=0.008)
     s_star = float(plan.s[50])
     t = float(plan.rows[50, COL_T])
@@ -208,6 +221,25 @@ def test_lead_shrinks_to_lead_blocked_while_the_slower_subsystem_does_not_move(m
     sdot = float(plan.rows[50, COL_SDOT])
     assert leads["blocked"] <= cfg.lead_blocked_s + 2.0 * sdot * cfg.block_filter_s, (leads, sdot)
     assert leads["blocked"] < leads["lagging"] - 0.005, leads
+
+
+def test_a_base_its_law_asks_to_stand_still_does_not_hold_the_reference(model: WholeBodyModel, plan: Plan) -> None:
+    """s* frozen at a base that stands where its law wants it (it asks less than block_min_speed of
+    it) while its plan moves it: that base is not blocked, and the reference leads by up to
+    lead_max_s, so the law's target moves on and the base with it. Judged by its plan alone, the
+    base would hold the reference within lead_blocked_s, its law would ask nothing, and both would
+    wait for good (a base off its plan sideways, where s_b and the law disagree on where it is)."""
+    cfg = ControllerConfig(lead_max_s=0.02, lead_ramp_s=0.01, lead_blocked_s=0.008, gain_base_per_s=0.1)
+    s_star = float(plan.s[50])
+    t = float(plan.rows[50, COL_T])
+    asked = plan.rows[50, SL_V_W]
+    assert np.hypot(asked[0], cfg.characteristic_length_m * asked[1]) > cfg.block_min_speed
+    ctrl = make_controller("perceptive", model, cfg)
+    for k in range(300):
+        m = measurement_at(plan, 50, t=t + 0.01 * k)._replace(base_velocity=np.zeros(2))
+        cmd = ctrl.step(plan, m, estimate(s_star, t + 0.01 * k), t + 0.01 * k, 0.01)
+    assert np.hypot(cmd.v, cfg.characteristic_length_m * cmd.omega) < cfg.block_min_speed
+    assert cmd.s_ref - s_star >= cfg.lead_max_s - cfg.lead_ramp_s, cmd.s_ref - s_star
 
 
 def test_an_arm_held_by_an_obstacle_presses_only_lead_arm_blocked_ahead(model: WholeBodyModel, plan: Plan) -> None:
@@ -406,29 +438,61 @@ def test_guarded_arm_does_not_scale_the_base_to_nothing(model: WholeBodyModel, p
     assert abs(cmd.v) + abs(cmd.omega) > 0.02, (cmd.v, cmd.omega)
 
 
-def test_arm_resolution_keeps_the_joint_bounds_and_the_task(model: WholeBodyModel, plan: Plan) -> None:
-    """A joint held at its bound (a joint at its limit) leaves the task to the other joints: the EE
-    twist is the same as without the bound, and the held joint stays within it."""
+def _step_with_a_joint_held(model: WholeBodyModel, plan: Plan, joint: int | None,
+                            offset: float = 0.0) -> tuple[Measurement, Command, Command, int]:
+    """One perceptive step unbounded, and one with ``joint`` (None: the fastest) held where the
+    unbounded step moves it: (measurement, free command, bounded command, the joint)."""
     i = 150
     t = float(plan.rows[i, COL_T])
-    m = measurement_at(plan, i)
+    m = measurement_at(plan, i, offset=offset)
     s = float(plan.s[i])
-    free = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
-    cmd_free = free.step(plan, m, estimate(s, t), t, 0.01)
-    j = int(np.argmax(np.abs(cmd_free.qdot_arm)))
+    config = ControllerConfig(acceleration_limits=False, gain_base_velocity=0.0)
+    cmd_free = make_controller("perceptive", model, config).step(plan, m, estimate(s, t), t, 0.01)
+    j = int(np.argmax(np.abs(cmd_free.qdot_arm))) if joint is None else joint
     assert abs(cmd_free.qdot_arm[j]) > 1e-3
     low, high = np.full(7, -np.inf), np.full(7, np.inf)
     if cmd_free.qdot_arm[j] > 0.0:
         high[j] = 0.0
     else:
         low[j] = 0.0
-    bounded = make_controller("perceptive", model, ControllerConfig(acceleration_limits=False))
+    bounded = make_controller("perceptive", model, config)
     bounded.arm_bounds(low, high)
     cmd = bounded.step(plan, m, estimate(s, t), t, 0.01)
     assert cmd.qdot_arm[j] == 0.0
-    jac = model.jacobian_arm_world(m.base_pose, m.q_arm)
-    np.testing.assert_allclose(jac @ cmd.qdot_arm, jac @ cmd_free.qdot_arm, atol=1e-9)
+    assert bounded.held_joints == (j,)
+    return m, cmd_free, cmd, j
+
+
+def _ee_twist(model: WholeBodyModel, m: Measurement, cmd: Command) -> np.ndarray:
+    """The EE twist of the command's arm joints and base (v, omega) at the measurement."""
+    jac, _ = model._jacobian_and_pose(m.base_pose, m.q_arm)
+    return jac[:, model._arm_idx_v] @ cmd.qdot_arm + jac[:, 0:3:2] @ np.array([cmd.v, cmd.omega])
+
+
+def test_arm_resolution_keeps_the_joint_bounds_and_the_task(model: WholeBodyModel, plan: Plan) -> None:
+    """A joint held at its bound (a joint at its limit) leaves the task to the other joints and the
+    base: the EE twist is the same as without the bound, and the held joint stays within it. (The
+    base is at rest: the arm's twist is net of no base motion of its own.)"""
+    m, cmd_free, cmd, _ = _step_with_a_joint_held(model, plan, None)
+    jac_arm = model.jacobian_arm_world(m.base_pose, m.q_arm)
+    np.testing.assert_allclose(_ee_twist(model, m, cmd), jac_arm @ cmd_free.qdot_arm, atol=1e-9)
     assert np.abs(cmd.qdot_arm - cmd_free.qdot_arm).max() > 1e-3  # the other joints took over
+
+
+def test_a_joint_held_at_its_limit_hands_what_the_others_cannot_give_to_the_base(model: WholeBodyModel,
+                                                                                plan: Plan) -> None:
+    """The elbow is the one joint that changes the wrist's distance from the shoulder: held at its
+    bound, the other joints cannot give the EE's motion along that line, and a base waiting at its
+    planned pose would wait for good (a skid-steer off its plan sideways where the plan stands
+    still cannot correct itself). Arm and base together give the EE the unbounded arm's twist."""
+    m, cmd_free, cmd, elbow = _step_with_a_joint_held(model, plan, 3, offset=0.02)
+    jac_arm = model.jacobian_arm_world(m.base_pose, m.q_arm)
+    arm_only = jac_arm @ cmd_free.qdot_arm
+    others = np.delete(jac_arm, elbow, axis=1)
+    reached = others @ np.linalg.lstsq(others, arm_only, rcond=None)[0]
+    assert np.linalg.norm(reached - arm_only) > 1e-3 * np.linalg.norm(arm_only)  # the arm alone falls short
+    np.testing.assert_allclose(_ee_twist(model, m, cmd), arm_only, atol=1e-6)
+    assert abs(cmd.v - cmd_free.v) + abs(cmd.omega - cmd_free.omega) > 1e-4  # the base moved for it
 
 
 def test_a_stretching_arm_turns_the_base_toward_centring_it(model: WholeBodyModel, plan: Plan) -> None:

@@ -708,6 +708,27 @@ class PerceptiveController(Controller):
             self._held = tuple(int(i) for i in np.flatnonzero(held))
         return qdot
 
+    def _with_base(self, jac_arm: np.ndarray, jac_base: np.ndarray, twist: np.ndarray, u0: np.ndarray,
+                   qdot: np.ndarray, v: float, omega: float) -> tuple[float, float]:
+        """Resolve the arm's ``twist`` (net of the base's own motion) again over the joints not held
+        at a bound and the base's wheel sides, the base law's ``(v, omega)`` as the base's
+        secondary motion: the base follows its law except where the EE needs it.
+
+        ``qdot`` is updated in place; returns the base's (v [m/s], omega [rad/s]). The base counts
+        in wheel-side rates [rad/s], as the plan generator's whole-body resolution weighs it.
+        """
+        free = np.ones(qdot.shape[0], dtype=bool)
+        free[list(self._held)] = False
+        ju = self.model.J_u
+        columns = np.concatenate((jac_arm[:, free], jac_base @ ju), axis=1)
+        rest = twist + jac_base @ self._own_base - jac_arm[:, ~free] @ qdot[~free]  # the base's whole motion
+        ju_inv = self._ju_inv
+        wheels = (ju_inv[0] * v + ju_inv[1] * omega, ju_inv[2] * v + ju_inv[3] * omega)
+        solved = self._solve_arm_once(columns, rest, np.concatenate((u0[free], wheels)))
+        qdot[free] = solved[:-2]
+        v_new, omega_new = self._base_twist(float(solved[-2]), float(solved[-1]))
+        return float(v_new), float(omega_new)
+
     def _solve_arm_once(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         cfg = self.config.arm_resolver
         try:
@@ -787,14 +808,19 @@ class PerceptiveController(Controller):
         plan asks at the reference: the base's measured (v, L omega) against the plan's, the
         arm's measured progress rate against the plan's pace; low-passed over ``block_filter_s``
         so that a moment of stillness is no block. A plan that asks for no motion there (the
-        operator paused) blocks nothing.
+        operator paused) blocks nothing, and neither does a base its last command asks to stand
+        still: one its law has where the reference wants it (a base off its plan sideways, where
+        its law and its progress s_b disagree on where along the plan it stands) would otherwise
+        hold the reference, and the reference the law's target, for good.
         """
         cfg = self.config
         length = cfg.characteristic_length_m
         i, _ = plan.segment_at(s_ref)
         row = plan.rows[min(i + 1, len(plan) - 1)]
         if estimate.s_b <= estimate.s_a:
-            asked = math.hypot(float(row[SL_V_W.start]), length * float(row[SL_V_W.start + 1]))
+            v_cmd, omega_cmd = self._base_twist(float(self._u_prev[0]), float(self._u_prev[1]))
+            asked = min(math.hypot(float(row[SL_V_W.start]), length * float(row[SL_V_W.start + 1])),
+                        math.hypot(v_cmd, length * omega_cmd))
             achieved = math.hypot(float(measurement.base_velocity[0]), length * float(measurement.base_velocity[1]))
         else:
             asked = float(row[COL_SDOT])
@@ -902,15 +928,6 @@ class PerceptiveController(Controller):
             v_c, omega_c = self._centre_arm(row, base_pose, pose.translation, v_ff, omega_ff)
             v += weight * (v_c - v)
             omega += weight * (omega_c - omega)
-        k_v = cfg.gain_base_velocity
-        if k_v and self.compensate and cfg.base_pose_tracking:
-            # A heavy drive answers its command late (a first-order lag): commanding what it misses
-            # as well, k_v times over, shortens that lag to about 1/(1 + k_v) of itself.
-            v += k_v * (v - float(measurement.base_velocity[0]))
-            omega += k_v * (omega - float(measurement.base_velocity[1]))
-        ju_inv = self._ju_inv
-        u[0] = ju_inv[0] * v + ju_inv[1] * omega
-        u[1] = ju_inv[2] * v + ju_inv[3] * omega
         u0 = arm_row[SL_Q_ARM] - q
         # The pull toward the planned joints keeps the reference's pace: a robot that waits (a
         # blocked subsystem, the end of a stopped plan) waits in its null space too, where the base
@@ -932,8 +949,16 @@ class PerceptiveController(Controller):
             self._press_at_most(err, arm_lead)
             err *= k_a
             twist += err
-            twist -= jac[:, 0:3:2] @ self._own_base_motion(measurement.base_velocity)
+            jac_base = jac[:, 0:3:2]  # the EE's motion per unit (v, omega)
+            twist -= jac_base @ self._own_base_motion(measurement.base_velocity)
             u[2:] = self._solve_arm(jac_arm, twist, u0)
+            if self._held:
+                # A joint at its limit: the EE's motion is resolved again over the other joints and
+                # the base together, the base's own law kept in the null space, so the base gives
+                # what the arm cannot reach within its limits. Otherwise a base off its plan where
+                # a skid-steer cannot correct it (a lateral error on a plan that stands still)
+                # waits for an arm that waits for the base.
+                v, omega = self._with_base(jac_arm, jac_base, twist, u0, u[2:], v, omega)
         else:
             theta = float(base_pose[2])
             c, s = math.cos(theta), math.sin(theta)
@@ -954,6 +979,15 @@ class PerceptiveController(Controller):
             err[3:] = pin.log3(matrix_from_quat(arm_row[SL_QUAT_EE_A]) @ rotation_a.T)
             twist = jac_a @ (arm_row[SL_QDOT_ARM] * scale) + k_a * err
             u[2:] = self._solve_arm(jac_a, twist, u0)
+        k_v = cfg.gain_base_velocity
+        if k_v and self.compensate and cfg.base_pose_tracking:
+            # A heavy drive answers its command late (a first-order lag): commanding what it misses
+            # as well, k_v times over, shortens that lag to about 1/(1 + k_v) of itself.
+            v += k_v * (v - float(measurement.base_velocity[0]))
+            omega += k_v * (omega - float(measurement.base_velocity[1]))
+        ju_inv = self._ju_inv
+        u[0] = ju_inv[0] * v + ju_inv[1] * omega
+        u[1] = ju_inv[2] * v + ju_inv[3] * omega
         if self._arm_guarded:
             # Near the singularity the arm's demand blows up; one common saturation factor would then
             # scale the unstretching base motion to nothing. The arm is saturated on its own first.
