@@ -722,12 +722,15 @@ class PerceptiveController(Controller):
         ju = self.model.J_u
         columns = np.concatenate((jac_arm[:, free], jac_base @ ju), axis=1)
         rest = twist + jac_base @ self._own_base - jac_arm[:, ~free] @ qdot[~free]  # the base's whole motion
-        ju_inv = self._ju_inv
-        wheels = (ju_inv[0] * v + ju_inv[1] * omega, ju_inv[2] * v + ju_inv[3] * omega)
-        solved = self._solve_arm_once(columns, rest, np.concatenate((u0[free], wheels)))
+        solved = self._solve_arm_once(columns, rest, np.concatenate((u0[free], self._wheels(v, omega))))
         qdot[free] = solved[:-2]
         v_new, omega_new = self._base_twist(float(solved[-2]), float(solved[-1]))
         return float(v_new), float(omega_new)
+
+    def _wheels(self, v: float, omega: float) -> tuple[float, float]:
+        """Wheel-side speeds (u_l, u_r) of (v, omega): the inverse of ``_base_twist``."""
+        ju_inv = self._ju_inv
+        return ju_inv[0] * v + ju_inv[1] * omega, ju_inv[2] * v + ju_inv[3] * omega
 
     def _solve_arm_once(self, jacobian: np.ndarray, twist: np.ndarray, u0: np.ndarray) -> np.ndarray:
         cfg = self.config.arm_resolver
@@ -985,9 +988,7 @@ class PerceptiveController(Controller):
             # as well, k_v times over, shortens that lag to about 1/(1 + k_v) of itself.
             v += k_v * (v - float(measurement.base_velocity[0]))
             omega += k_v * (omega - float(measurement.base_velocity[1]))
-        ju_inv = self._ju_inv
-        u[0] = ju_inv[0] * v + ju_inv[1] * omega
-        u[1] = ju_inv[2] * v + ju_inv[3] * omega
+        u[0], u[1] = self._wheels(v, omega)
         if self._arm_guarded:
             # Near the singularity the arm's demand blows up; one common saturation factor would then
             # scale the unstretching base motion to nothing. The arm is saturated on its own first.
