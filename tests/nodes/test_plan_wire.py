@@ -174,3 +174,15 @@ def test_a_chunk_with_a_foreign_label_is_rejected_and_logged_not_raised() -> Non
     assert [level for level, _ in log.lines] == ["error", "warning"] and "1 plan chunk" in log.lines[1][1]
     take_chunk(receiver, plan_chunk_msg(plan, 0), 0.2, log)
     assert len(receiver.plan) == 30 and len(log.lines) == 2
+
+
+def test_a_reader_joined_counts_matches_not_the_current_count() -> None:
+    """A restarted reader matched as its killed predecessor's lease ended: one event, the current
+    count unchanged, one match more. That reader needs the window; a reader leaving does not."""
+    from types import SimpleNamespace
+
+    from mm_coordination.nodes.plan_wire import a_reader_joined
+
+    assert a_reader_joined(SimpleNamespace(total_count_change=1, current_count_change=0))
+    assert a_reader_joined(SimpleNamespace(total_count_change=1, current_count_change=1))
+    assert not a_reader_joined(SimpleNamespace(total_count_change=0, current_count_change=-1))

@@ -1,4 +1,5 @@
-"""The measured state: odometry jumps are rejected; the first pose after a silence is a driver restart."""
+"""The measured state: odometry jumps are rejected; the first pose after a silence is a driver
+restart, a silence the node slept through is not."""
 
 from __future__ import annotations
 
@@ -36,14 +37,22 @@ def _stream(state: MeasuredState, x: float, t0: float, n: int = 10) -> None:
         state.on_odom(_odom(x), t0 + 0.01 * k)
 
 
+def _awake(state: MeasuredState, t0: float, t1: float, period_s: float = 0.01) -> None:
+    """The node's timer ticks from ``t0`` until before ``t1`` [s]: it is awake to hear /odom."""
+    for k in range(int(round((t1 - t0) / period_s))):
+        state.tick(t0 + period_s * k)
+
+
 def test_a_jump_after_a_silence_is_an_odometry_restart() -> None:
     state = MeasuredState(ARM, odom_restart_gap_s=1.0)
     _stream(state, 1.5, -0.2)
     state.on_odom(_odom(1.5, yaw=3.0), 0.0)
     state.on_odom(_odom(1.6, yaw=-3.0), 0.01)  # small steps: yaw stays unwrapped (continuous)
     assert state.base_pose[2] == pytest.approx(2.0 * math.pi - 3.0)
+    _awake(state, 0.01, 0.9)
     with pytest.raises(MessageError):
         state.on_odom(_odom(0.0), 0.9)  # 0.89 s of silence: still a jump
+    _awake(state, 0.9, 2.0)
     state.on_odom(_odom(0.0, yaw=0.1), 2.0)  # the driver restarted at its origin
     assert state.odom_restarts == 1 and state.t_odom_restart == 2.0
     assert state.base_pose.tolist() == pytest.approx([0.0, 0.0, 0.1])  # taken as is, not unwrapped
@@ -58,6 +67,7 @@ def test_any_pose_after_a_silence_is_a_restart_even_without_a_jump() -> None:
     """A robot near its odometry origin: the restart's jump is small, the old frame gone all the same."""
     state = MeasuredState(ARM, odom_restart_gap_s=1.0)
     _stream(state, 0.2, 0.0)
+    _awake(state, 0.09, 1.5)
     state.on_odom(_odom(0.0), 1.5)
     assert state.odom_restarts == 1 and not state.plan_in_frame(0.0)
 
@@ -69,6 +79,7 @@ def test_nodes_that_end_the_silence_on_different_messages_agree_on_the_frame() -
     early, late = MeasuredState(ARM), MeasuredState(ARM)
     for state in (early, late):
         _stream(state, 1.0, 8.0)  # the old stream, last message at 8.09
+        _awake(state, 8.09, 11.5)
     early.on_odom(_odom(0.0), 10.0)
     _stream(early, 0.0, 11.5)
     _stream(late, 0.0, 11.5)
@@ -94,6 +105,42 @@ def test_the_silence_is_measured_between_receive_times_not_callbacks() -> None:
     state.on_odom(_odom(0.0), 5.1, received_s=5.09)
     assert state.odom_restarts == 1 and state.base_pose[0] == 0.0
     assert state.t_frame_start == pytest.approx(3.59)  # the frame began at the silence, as received
+
+
+def test_a_stall_of_the_node_itself_is_no_odometry_restart() -> None:
+    """The node did not run for 1.5 s (a busy machine, SIGSTOP) while the driver streamed on: the
+    first pose it hears after is the robot 0.3 m on, no restart; the plans held stay in the frame."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    _stream(state, 1.0, 0.0, n=50)
+    state.on_odom(_odom(1.3), 1.99)  # no tick since 0.49 s
+    assert state.odom_restarts == 0 and state.base_pose[0] == 1.3 and state.plan_in_frame(0.0)
+    _awake(state, 2.0, 3.2)  # awake and nothing heard for 1.2 s: the driver's silence
+    state.on_odom(_odom(0.0), 3.2)
+    assert state.odom_restarts == 1 and not state.plan_in_frame(0.0)
+
+
+def test_a_stall_cut_into_short_gaps_by_a_lagging_clock_is_no_restart() -> None:
+    """After a stall on sim time the node's clock catches up late: the first callback runs on the
+    stale clock (its wall age puts the message 2.5 s before the previous one), the next on the
+    caught-up clock. Receive times never run backwards, so the silence is what the node slept."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    for k in range(50):
+        state.on_odom(_odom(1.0), 0.01 * k, received_s=0.01 * k)
+    state.on_odom(_odom(1.0), 0.5, received_s=-2.0)  # stale now 0.5, wall age 2.5 s
+    state.on_odom(_odom(1.5), 3.0, received_s=2.99)  # the clock caught up: 2.5 s slept
+    assert state.odom_restarts == 0 and state.base_pose[0] == 1.5
+
+
+def test_a_message_received_before_a_stall_and_taken_after_it_makes_no_silence() -> None:
+    """The node took a message in at 0.49 s and stalled for 2.5 s before its callback ran; a tick
+    ended the stall before that callback. The sleep lies between that message and the next one."""
+    state = MeasuredState(ARM, odom_restart_gap_s=1.0)
+    for k in range(50):
+        state.on_odom(_odom(1.0), 0.01 * k, received_s=0.01 * k)
+    state.tick(3.0)  # the stall ends (a timer)
+    state.on_odom(_odom(1.0), 3.0, received_s=0.495)  # received before the stall
+    state.on_odom(_odom(1.5), 3.01, received_s=3.0)
+    assert state.odom_restarts == 0 and state.base_pose[0] == 1.5
 
 
 def test_received_on_clock_is_now_less_the_wall_time_since_the_message_arrived() -> None:

@@ -1,6 +1,6 @@
 """The full simulated graph (stand-in + the four coordination nodes), driven by a Joy stream
 from a process of its own (tests/safety/steady_joy.py): cases 18, 1, 2, 3, 4, 16, 24 and the
-stand-in restart (16), sharing one graph (module scope) in any order. Each test sets up the
+stand-in restart (16) and a node stalled for seconds, sharing one graph (module scope) in any order. Each test sets up the
 operator input it needs; case 18's window before any Joy is taken by the fixture, and a restarted
 stand-in leaves a new world (sim time from 0) that the tests after it run in.
 
@@ -14,6 +14,8 @@ Every time below is sim time (``/clock``); wall-time limits only guard against h
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 from collections import deque
 from pathlib import Path
@@ -410,6 +412,41 @@ def test_case16_kill_and_restart_a_node_mid_run(graph, name: str) -> None:
     probe.axes = None
     probe.spin_sim(1.0)
 
+
+
+STALL_S = 2.5  # wall s a node is stopped (SIGSTOP) for: longer than MeasuredState's odometry restart gap
+
+
+@pytest.mark.parametrize("name", ["perceptive_reference", "coordination_controller", "motion_plan"])
+def test_a_node_stalled_for_seconds_goes_on_along_its_plan(graph, name: str) -> None:
+    """A node that does not run for seconds (a busy machine; here SIGSTOP) hears no /odom meanwhile
+    while the driver streams on. That is no odometry restart: once it runs again, the robot goes on
+    along the plan it was on. (Read as a restart, a stalled perceptive_reference held its plan as
+    one of the old odometry frame and gave no s*, while the others went on with that plan: the
+    controller braked for want of an s* and the robot waited for good, as in one CI run after a
+    controller restart.)"""
+    g, probe = graph
+    _drive(probe, 3.0)
+    _, s_before, plan_before = probe.s_star[-1]
+    entry = g.nodes[name]
+    log_start = len(entry.log_path.read_text())
+    os.kill(entry.process.pid, signal.SIGSTOP)
+    try:
+        probe.spin_for(STALL_S)
+    finally:
+        os.kill(entry.process.pid, signal.SIGCONT)
+    probe.spin_sim(1.0)
+    t_after = probe.clock
+    probe.spin_sim(3.0)
+    said = entry.log_path.read_text()[log_start:]
+    same_plan = [s for t, s, plan in probe.s_star if t >= t_after and plan == plan_before]
+    print(f"stall of {name}: s* {s_before:.3f} -> {max(same_plan, default=math.nan):.3f} on the same plan")
+    assert "odometry restarted" not in said, f"{name} took its own stall for an odometry restart\n{said[-2000:]}"
+    assert probe.moving(t_after + 1.0), f"the robot did not go on after the stall of {name}\n" + _graph_state(g, probe)
+    assert same_plan and max(same_plan) > s_before + 0.02, (
+        f"s* did not go on along the plan after the stall of {name}\n" + _graph_state(g, probe))
+    probe.axes = None
+    probe.spin_sim(1.0)
 
 
 def _restart_and_recover(probe: GraphProbe, g: Graph, name: str) -> float:

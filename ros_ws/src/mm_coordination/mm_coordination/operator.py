@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+from mm_coordination.awake import AwakeClock
+
 Event = Literal["stop", "start"]
 
 
@@ -23,11 +25,11 @@ class OperatorWatch:
     Until the first flag arrives there are no events (a graph without the teleop, fed twists by
     another node, keeps the plan as it is). A flag older than ``timeout_s`` counts as inactive.
 
-    The age counts only time the watcher was awake to hear a flag: of a gap between two steps
-    longer than ``awake_gap_s`` (the caller itself stalled, e.g. a busy machine: the flags sent
-    meanwhile are still queued for it) only ``awake_gap_s`` counts. So a short timeout does not
-    turn a stall of the caller into an operator stop, while a silent teleop (its output gone, a
-    network link cut) is a stop ``timeout_s`` after its last flag when the caller steps regularly.
+    The age counts only time the watcher was awake to hear a flag (:class:`AwakeClock`: of a gap
+    between two steps longer than ``awake_gap_s``, the caller itself stalled, only ``awake_gap_s``
+    counts). So a short timeout does not turn a stall of the caller into an operator stop, while a
+    silent teleop (its output gone, a network link cut) is a stop ``timeout_s`` after its last flag
+    when the caller steps regularly.
 
     Args:
         timeout_s: An older flag means the operator is gone [s].
@@ -38,26 +40,23 @@ class OperatorWatch:
     def __init__(self, timeout_s: float, awake_gap_s: float | None = None) -> None:
         if not (math.isfinite(timeout_s) and timeout_s > 0.0):
             raise ValueError(f"timeout_s must be finite and > 0, got {timeout_s}")
-        awake_gap_s = 0.5 * timeout_s if awake_gap_s is None else awake_gap_s
-        if not (math.isfinite(awake_gap_s) and awake_gap_s > 0.0):
-            raise ValueError(f"awake_gap_s must be finite and > 0, got {awake_gap_s}")
         self.timeout_s = timeout_s
-        self.awake_gap_s = awake_gap_s
+        self._clock = AwakeClock(0.5 * timeout_s if awake_gap_s is None else awake_gap_s)
         self._flag: bool | None = None
-        self._age_s = 0.0  # of the latest flag, counted up to _t_counted
-        self._t_counted = -math.inf
+        self._flag_awake_s = 0.0  # the clock's awake time when the latest flag came [s]
         self._active: bool | None = None  # as last reported by step()
         self.stops = 0
 
     def on_flag(self, active: bool, now_s: float) -> None:
         """Take one ``/mm/teleop/active`` message received at ``now_s`` [s]."""
-        self._flag, self._age_s, self._t_counted = bool(active), 0.0, now_s
+        self._clock.tick(now_s)
+        self._flag, self._flag_awake_s = bool(active), self._clock.awake_s(now_s)
 
     def age_s(self, now_s: float) -> float:
         """The latest flag's age at ``now_s`` [s], over the time the watcher was awake (inf before any)."""
         if self._flag is None:
             return math.inf
-        return self._age_s + min(max(now_s - self._t_counted, 0.0), self.awake_gap_s)
+        return self._clock.awake_s(now_s) - self._flag_awake_s
 
     def active(self, now_s: float) -> bool:
         """The operator commands: the latest flag says so and is fresh."""
@@ -68,7 +67,7 @@ class OperatorWatch:
         if self._flag is None:
             return None
         active = self.active(now_s)
-        self._age_s, self._t_counted = self.age_s(now_s), max(now_s, self._t_counted)
+        self._clock.tick(now_s)
         previous, self._active = self._active, active
         if previous is None or active == previous:
             return None

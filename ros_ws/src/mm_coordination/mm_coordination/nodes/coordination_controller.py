@@ -261,6 +261,7 @@ class CoordinationControllerNode(Node):
     # ----------------------------------------------------------------- cycle
     def on_timer(self) -> None:
         now = self.now_s()
+        self.state.tick(now)  # awake: a silence of /odom from now on is the driver's
         if self.p["trigger"] == "timer":
             self.cycle_once()
         elif self.cycle.t_last is None or now - self.cycle.t_last > self.p["measurement_timeout_s"]:

@@ -37,7 +37,8 @@ from mm_coordination.nodes.lifecycle import on_time_reset, received_on_clock, sp
 from mm_coordination.nodes.convert import MessageError, table_from_msg
 from mm_coordination.nodes.diagnostics import StatusPublisher
 from mm_coordination.nodes.params import ParamSpec, declare_parameters
-from mm_coordination.nodes.plan_wire import LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, plan_chunk_msg, plan_window_msgs
+from mm_coordination.nodes.plan_wire import (LATCHED_QOS, PLAN_QOS, PLAN_TOPIC, a_reader_joined, plan_chunk_msg,
+                                             plan_window_msgs)
 from mm_coordination.nodes.state import MeasuredState
 from mm_coordination.planning import PlanningConfig, PlanningCycle
 from mm_coordination.safety import warn_discovery
@@ -157,7 +158,7 @@ class MotionPlanNode(Node):
         """A reader matched: re-send the window held (the rows already published), which it may
         begin its copy with; the readers that hold them skip them."""
         gen = self.planning.generator
-        if status.current_count_change <= 0 or gen is None or not self.published_rows:
+        if not a_reader_joined(status) or gen is None or not self.published_rows:
             return
         chunks = plan_window_msgs(gen.plan, self.published_rows)
         for chunk in chunks:
@@ -182,6 +183,7 @@ class MotionPlanNode(Node):
     def on_timer(self) -> None:
         now = self.now_s()
         state = self.state
+        state.tick(now)  # awake: a silence of /odom from now on is the driver's
         tick = self.planning.tick(now, state.base_pose if state.ready else None, state.q_arm)
         gen = self.planning.generator
         if tick.ended:

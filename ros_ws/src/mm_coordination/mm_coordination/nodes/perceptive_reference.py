@@ -165,11 +165,14 @@ class PerceptiveReferenceNode(Node):
 
     def on_timer(self) -> None:
         now = self.now_s()
+        self.state.tick(now)  # awake: a silence of /odom from now on is the driver's
         measurement = self.state.measurement()
         if measurement is None or len(self.receiver.plan) == 0:
             return
         if not self.state.plan_in_frame(plan_id(self.receiver.plan)):  # odometry restarted
             self.last_reason = "no_plan"
+            self.get_logger().warning("odometry restarted: no s* until a plan begun since then arrives",
+                                      throttle_duration_sec=1.0)
             return
         if now - measurement.t > self.p["state_timeout_s"]:
             self.last_reason = "stale_measurement"

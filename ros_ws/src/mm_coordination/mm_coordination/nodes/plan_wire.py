@@ -39,7 +39,7 @@ from mm_coordination.plan import COL_T, ROW_SIZE, Plan, PlanError, plan_id, same
 from mm_coordination.plan_chunks import ChunkName, chunk_label, read_chunk_label
 
 __all__ = ["LATCHED_QOS", "PLAN_FIELDS", "PLAN_QOS", "PLAN_TOPIC", "WINDOW_CHUNK_ROWS", "PlanReceiver",
-           "plan_chunk_msg", "plan_id", "plan_window_msgs", "same_plan", "take_chunk"]
+           "a_reader_joined", "plan_chunk_msg", "plan_id", "plan_window_msgs", "same_plan", "take_chunk"]
 
 PLAN_TOPIC = "mm/plan"
 PLAN_FIELDS: tuple[str, ...] = (
@@ -86,6 +86,18 @@ def plan_window_msgs(plan: Plan, stop: int, max_rows: int = WINDOW_CHUNK_ROWS) -
     stop = min(stop, plan.end_index)
     return [plan_chunk_msg(plan, start, min(start + max_rows, stop), window=True)
             for start in range(plan.first_index, stop, max_rows)]
+
+
+def a_reader_joined(status: Any) -> bool:
+    """Whether a publisher's matched event (``QoSPublisherMatchedInfo``) reports a new reader.
+
+    Judged by ``total_count_change`` (readers matched since the last event), not by the change of
+    the current count: a restarted reader matches about when its killed predecessor's lease ends,
+    and the two arrive as one event whose current count did not change (the window was then not
+    re-sent, and the restarted controller, which had dropped the history starting mid-plan, had no
+    plan for good).
+    """
+    return int(status.total_count_change) > 0
 
 
 def _chunk_name(msg: Float64MultiArray, first_t: float, first: int) -> ChunkName:

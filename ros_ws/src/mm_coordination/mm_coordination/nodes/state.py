@@ -14,6 +14,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
+from mm_coordination.awake import AwakeClock
 from mm_coordination.control import Measurement
 from mm_coordination.nodes.convert import MessageError, base_from_odom, joints_from_msg, stamp_to_s
 from mm_coordination.perceptive import TravelledDistance
@@ -31,6 +32,12 @@ class MeasuredState:
         odom_restart_gap_s: After a silence of /odom this long, the next pose is taken as the
             odometry restarting (a base driver restarted: wheel odometry may begin again at its
             origin, by a jump of any size), not checked for a jump; ``odom_restarts`` counts them [s].
+            Only time this node was awake counts: a stall of the node itself is no silence of the
+            driver (read as one, a 1.5 s stall of perceptive_reference left it holding its plan
+            as of the old frame while the others went on, and the robot waited for good).
+        awake_gap_s: The longest gap between two ticks (every message and :meth:`tick`) counted
+            as awake (:class:`AwakeClock`) [s]. The nodes tick at 50-100 Hz: 0.2 s without a
+            tick is the node stalled, and a stall cut into several gaps still counts little.
 
     Attributes:
         odom_restarts: Odometry restarts taken so far. A node holding a plan made in the old
@@ -42,7 +49,7 @@ class MeasuredState:
     STREAM_MIN_MESSAGES = 10
 
     def __init__(self, arm_joints: Sequence[str], max_odom_jump_m: float = 0.5,
-                 odom_restart_gap_s: float = 1.0) -> None:
+                 odom_restart_gap_s: float = 1.0, awake_gap_s: float = 0.2) -> None:
         self.arm_joints = list(arm_joints)
         self.max_odom_jump_m = max_odom_jump_m
         self.odom_restart_gap_s = odom_restart_gap_s
@@ -53,6 +60,7 @@ class MeasuredState:
         self.t_frame_start = -math.inf
         self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one [s]
         self._odom_streak = 0  # /odom messages since the last silence
+        self._awake = AwakeClock(awake_gap_s)
         self.q_arm: np.ndarray | None = None
         self.qdot_arm: np.ndarray | None = None
         self.base_pose: np.ndarray | None = None  # (x, y, θ unwrapped)
@@ -75,8 +83,13 @@ class MeasuredState:
         measured d and the plan's d share one origin even when this node started late."""
         self._distance.d = float(d)
 
+    def tick(self, now_s: float) -> None:
+        """The node runs at ``now_s`` [s] (call it from a steady timer): it was awake to hear /odom."""
+        self._awake.tick(now_s)
+
     def on_joint_states(self, msg: JointState, now_s: float) -> None:
         """Raises MessageError (the state keeps its previous value)."""
+        self.tick(now_s)
         q, qdot = joints_from_msg(msg, self.arm_joints)
         self.q_arm, self.qdot_arm = q, qdot
         self.t_joints = now_s
@@ -90,10 +103,17 @@ class MeasuredState:
         silence stays rejected, however long it lasts. The silence is measured between the times
         the messages were received (``received_s``, on the node's clock; default ``now_s``): behind
         a backlog on a loaded machine the callbacks of a silence's last message and of the next
-        one run close together, and a restart read as a jump left the controller without a base."""
-        seen = now_s if received_s is None else received_s
+        one run close together, and a restart read as a jump left the controller without a base.
+        The time this node slept between the two receive times is no part of the silence (nor is
+        a stale clock's: receive times never run backwards)."""
+        self.tick(now_s)
+        # Messages of one stream arrive in order: a receive time before the previous one is the
+        # node's clock lagging (sim time not yet caught up after a stall: the wall age is then
+        # taken from a stale now), not the message.
+        seen = max(now_s if received_s is None else received_s, self._t_odom_seen)
         previous_seen, self._t_odom_seen = self._t_odom_seen, seen
-        after_silence = seen - previous_seen >= self.odom_restart_gap_s
+        slept = self._awake.asleep_between(previous_seen, seen)
+        after_silence = seen - previous_seen - slept >= self.odom_restart_gap_s
         restarted = after_silence and self._odom_streak >= self.STREAM_MIN_MESSAGES
         self._odom_streak = 1 if after_silence else self._odom_streak + 1
         pose, twist = base_from_odom(msg)
