@@ -269,8 +269,11 @@ def _good_motion(world: World) -> None:
 
 
 def test_case11_stamps_are_not_trusted_receive_time_decides(world: World) -> None:
-    _good_motion(world)
     for stamp in (0.0, 1.0, 2.0e9):  # zero, far in the past, far in the future [s]
+        # A plan begun now each time: the pause below comes close to the 1 s of silence that is
+        # an odometry restart (MeasuredState), after which a plan of before is not tracked, and a
+        # loaded machine stretched it past that once (full suite, 2026-12-25).
+        _good_motion(world)
         world.stamp_s = stamp
         world.run(0.6)
         assert np.linalg.norm(world.arm_cmd()) > 0.01, f"stamp {stamp}: fresh input must be used"
