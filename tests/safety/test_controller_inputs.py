@@ -272,7 +272,7 @@ def test_case11_stamps_are_not_trusted_receive_time_decides(world: World) -> Non
     for stamp in (0.0, 1.0, 2.0e9):  # zero, far in the past, far in the future [s]
         # A plan begun now each time: the pause below comes close to the 1 s of silence that is
         # an odometry restart (MeasuredState), after which a plan of before is not tracked, and a
-        # loaded machine stretched it past that once (full suite, 2026-12-25).
+        # loaded machine can stretch it past that.
         _good_motion(world)
         world.stamp_s = stamp
         world.run(0.6)

@@ -424,8 +424,7 @@ def test_a_node_stalled_for_seconds_goes_on_along_its_plan(graph, name: str) -> 
     while the driver streams on. That is no odometry restart: once it runs again, the robot goes on
     along the plan it was on. (Read as a restart, a stalled perceptive_reference held its plan as
     one of the old odometry frame and gave no s*, while the others went on with that plan: the
-    controller braked for want of an s* and the robot waited for good, as in one CI run after a
-    controller restart.)"""
+    controller braked for want of an s* and the robot waited for good.)"""
     g, probe = graph
     _drive(probe, 3.0)
     _, s_before, plan_before = probe.s_star[-1]
@@ -531,8 +530,8 @@ def test_case16_a_reader_restarted_deep_in_a_plan_begins_with_the_window_resent(
     assert "starting mid-plan dropped" in log, f"{name} heard no history starting mid-plan\n{entry.log_tail()}"
     stops = [round(t, 2) for t in probe.operator_stops if t >= t_restart - 0.5]
     if stops:
-        # An operator stop around the restart (a Joy gap while the new process loads these cores;
-        # once 0.14 s after the resend) ends the plan: the robot cannot go on along it, and what is
+        # An operator stop around the restart (a Joy gap while the new process loads these cores)
+        # ends the plan: the robot cannot go on along it, and what is
         # left to judge is where the reader began on it (the recovery is asserted above).
         print(f"  operator stop(s) at sim {stops} (restart {t_restart:.2f}): judged by where {name} began")
         if name == "perceptive_reference":

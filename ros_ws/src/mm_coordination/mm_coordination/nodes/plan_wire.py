@@ -93,9 +93,9 @@ def a_reader_joined(status: Any) -> bool:
 
     Judged by ``total_count_change`` (readers matched since the last event), not by the change of
     the current count: a restarted reader matches about when its killed predecessor's lease ends,
-    and the two arrive as one event whose current count did not change (the window was then not
-    re-sent, and the restarted controller, which had dropped the history starting mid-plan, had no
-    plan for good).
+    and the two arrive as one event whose current count did not change. Judged by that count, the
+    new reader would get no window, and having dropped the history that starts mid-plan, it would
+    hold no plan.
     """
     return int(status.total_count_change) > 0
 

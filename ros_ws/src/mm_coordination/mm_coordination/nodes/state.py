@@ -33,8 +33,8 @@ class MeasuredState:
             odometry restarting (a base driver restarted: wheel odometry may begin again at its
             origin, by a jump of any size), not checked for a jump; ``odom_restarts`` counts them [s].
             Only time this node was awake counts: a stall of the node itself is no silence of the
-            driver (read as one, a 1.5 s stall of perceptive_reference left it holding its plan
-            as of the old frame while the others went on, and the robot waited for good).
+            driver (read as one, the node would drop its plan as one of the old frame while the
+            others go on with it, and the robot would wait for good).
         awake_gap_s: The longest gap between two ticks (every message and :meth:`tick`) counted
             as awake (:class:`AwakeClock`) [s]. The nodes tick at 50-100 Hz: 0.2 s without a
             tick is the node stalled, and a stall cut into several gaps still counts little.
@@ -58,7 +58,7 @@ class MeasuredState:
         # Receive time of the last /odom before the silence that ended in the last restart: plans
         # begun later are in the current odometry frame [s].
         self.t_frame_start = -math.inf
-        self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one [s]
+        self._t_odom_seen = -math.inf  # receive time of the last /odom message, even a rejected one; never decreasing [s]
         self._odom_streak = 0  # /odom messages since the last silence
         self._awake = AwakeClock(awake_gap_s)
         self.q_arm: np.ndarray | None = None
